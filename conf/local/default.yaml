@@ -1,0 +1,2 @@
+# Machine-local overrides (gitignored copies welcome); empty by default.
+{}

@@ -1,0 +1,24 @@
+# Spine config of `python -m retrospect.train`. Order: schema, data, model, head, trainer, logger, callbacks,
+# paths, eval, hydra, experiment, debug; _self_ last so experiments and debug presets may override everything.
+defaults:
+  - /schema/train@_here_
+  - data: sumo
+  - model: laformer_nuscenes
+  - head: ret_c
+  - trainer: default
+  - logger: tensorboard
+  - callbacks: default
+  - paths: default
+  - eval: default
+  - hydra: default
+  - optional local: default
+  - experiment: null
+  - debug: null
+  - _self_
+
+task_name: train
+seed: 0
+K: 5  # modes
+B: 6  # error buffer length (rollout steps)
+ckpt_path: null  # resume the whole training state from this checkpoint ("last" = this run dir's last.ckpt)
+test_after_fit: true

@@ -1,0 +1,11 @@
+_target_: lightning.pytorch.Trainer
+default_root_dir: ${paths.output_dir}
+max_epochs: 12
+accelerator: cpu
+devices: 1
+gradient_clip_val: 5.0
+log_every_n_steps: 10
+check_val_every_n_epoch: 1
+deterministic: false
+enable_progress_bar: true
+num_sanity_val_steps: 0

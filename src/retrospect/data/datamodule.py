@@ -1,0 +1,188 @@
+"""LightningDataModule: builds the rollout cache once (``prepare_data``), loads it (``setup``), collates batches."""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import logging
+import time
+from functools import partial
+from pathlib import Path
+from typing import Any, Optional
+
+import lightning as L
+import numpy as np
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+from torch.utils.data import DataLoader, Dataset
+
+from retrospect.data.batch import collate_rollouts
+from retrospect.data.rollout import DiscardCounter, RolloutSpec
+from retrospect.data.store import FORMAT_VERSION, RolloutStore, write_store
+from retrospect.data.transforms import AgentDropout
+from retrospect.errors import CacheError, NoScenariosError
+
+log = logging.getLogger(__name__)
+
+
+class RolloutDataset(Dataset):
+    def __init__(self, store: RolloutStore, limit: Optional[int] = None, transform=None):
+        self.store, self.transform = store, transform
+        self.size = len(store) if limit is None else min(limit, len(store))
+
+    def __len__(self) -> int:
+        return self.size
+
+    def __getitem__(self, i: int):
+        sample = self.store[i]
+        return self.transform(sample) if self.transform is not None else sample
+
+
+class RolloutDataModule(L.LightningDataModule):
+    """Rollout batches of one scenario source. Arguments mirror ``retrospect.config.schema.DataConfig``."""
+
+    def __init__(
+        self,
+        name: str,
+        dt: float,
+        history: int,
+        future: int,
+        steps: int,
+        source: Any,
+        cache_dir: str,
+        stride: int = 1,
+        agent_radius: float = 50.0,
+        max_agents: int = 32,
+        lane_radius: float = 50.0,
+        max_lanes: int = 80,
+        lane_points: int = 5,
+        lane_spacing: float = 2.0,
+        batch_size: int = 32,
+        eval_batch_size: int = 64,
+        num_workers: int = 0,
+        seed: int = 0,
+        agent_dropout: float = 0.0,
+        agent_dropout_seed: int = 0,
+        limit_train: Optional[int] = None,
+        limit_val: Optional[int] = None,
+    ):
+        super().__init__()
+        self.name, self.dt = name, dt
+        self.spec = RolloutSpec(
+            history=history, future=future, steps=steps, stride=stride, agent_radius=agent_radius,
+            max_agents=max_agents, lane_radius=lane_radius, max_lanes=max_lanes, lane_points=lane_points,
+            lane_spacing=lane_spacing,
+        )  # fmt: skip
+        self.source_cfg = OmegaConf.to_container(source, resolve=True) if isinstance(source, DictConfig) else source
+        self.source = instantiate(self.source_cfg) if isinstance(self.source_cfg, dict) else self.source_cfg
+        self.cache_dir = Path(cache_dir)
+        self.batch_size, self.eval_batch_size, self.num_workers = batch_size, eval_batch_size, num_workers
+        self.seed = seed
+        self.agent_dropout = AgentDropout(agent_dropout, agent_dropout_seed)
+        self.limit_train, self.limit_val = limit_train, limit_val
+        self.stores: dict[str, RolloutStore] = {}
+
+    # ---- cache -------------------------------------------------------------------------------------------------
+    def cache_key(self) -> str:
+        payload = {
+            "format": FORMAT_VERSION,
+            "name": self.name,
+            "dt": self.dt,
+            "spec": dataclasses.asdict(self.spec),
+            "seed": self.seed,
+            "source": self.source.fingerprint(),
+        }
+        return hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+    def split_dir(self, split: str) -> Path:
+        return self.cache_dir / f"{self.name}-{self.cache_key()}" / split
+
+    def build_split(self, split: str) -> RolloutStore:
+        """Generate ``split`` from the source and write it to the cache (replacing whatever was there)."""
+        discards = DiscardCounter()
+        start = time.perf_counter()
+        samples = self.source.rollouts(split, self.spec, discards, self.seed)
+        try:
+            n = write_store(
+                self.split_dir(split),
+                samples,
+                lambda: {
+                    "discards": dict(discards),
+                    "spec": dataclasses.asdict(self.spec),
+                    "split": split,
+                    "build_seconds": time.perf_counter() - start,
+                },
+            )
+        except CacheError as e:
+            raise NoScenariosError(
+                f"data '{self.name}' split '{split}' produced no rollout samples (discarded: {discards.report()}). "
+                "Make the source produce longer tracks or shorten data.history / data.future / data.steps."
+            ) from e
+        store = RolloutStore(self.split_dir(split))
+        log.info("built %s/%s: %d samples in %.1f s, discarded %s", self.name, split, n,
+                 store.manifest["build_seconds"], discards.report())  # fmt: skip
+        return store
+
+    def load_or_build(self, split: str) -> RolloutStore:
+        try:
+            return RolloutStore(self.split_dir(split))
+        except CacheError as e:
+            if (self.split_dir(split)).exists():
+                log.warning("rebuilding %s/%s: %s", self.name, split, e)
+            return self.build_split(split)
+
+    def prepare_data(self) -> None:
+        for split in ("train", "val"):
+            self.load_or_build(split)
+
+    # ---- lightning ---------------------------------------------------------------------------------------------
+    def setup(self, stage: Optional[str] = None) -> None:
+        for split in ("train", "val"):
+            if split not in self.stores:
+                self.stores[split] = self.load_or_build(split)
+
+    def dataset(self, split: str) -> RolloutDataset:
+        if split not in self.stores:
+            self.stores[split] = self.load_or_build(split)
+        if split == "train":
+            return RolloutDataset(self.stores[split], self.limit_train)
+        transform = self.agent_dropout if self.agent_dropout.p > 0 else None
+        return RolloutDataset(self.stores[split], self.limit_val, transform)
+
+    def _loader(self, split: str, shuffle: bool, batch_size: int) -> DataLoader:
+        return DataLoader(
+            self.dataset(split),
+            batch_size=batch_size,
+            shuffle=shuffle,
+            num_workers=self.num_workers,
+            collate_fn=partial(collate_rollouts, spec=self.spec),
+            persistent_workers=self.num_workers > 0,
+        )
+
+    def train_dataloader(self) -> DataLoader:
+        return self._loader("train", True, self.batch_size)
+
+    def val_dataloader(self) -> DataLoader:
+        return self._loader("val", False, self.eval_batch_size)
+
+    def test_dataloader(self) -> DataLoader:
+        return self._loader("val", False, self.eval_batch_size)
+
+    # ---- reporting ---------------------------------------------------------------------------------------------
+    def summary(self) -> dict:
+        """Counts per split: samples, discards by reason, mean agents and lane segments per step sample."""
+        out = {}
+        for split in ("train", "val"):
+            store = self.stores.get(split) or self.load_or_build(split)
+            offsets = store.arrays["agent_offsets"]
+            lanes = (np.asarray(store.arrays["step_segments"]) >= 0).sum(-1)
+            out[split] = {
+                "samples": len(store),
+                "discarded": store.discards,
+                "agents_per_sample_mean": float(np.diff(offsets).mean()),
+                "lanes_per_step_mean": float(lanes.mean()),
+                "build_seconds": store.manifest.get("build_seconds"),
+                "cache": str(store.directory),
+            }
+        return out

@@ -1,0 +1,28 @@
+"""Ret-S: self-attention over the error tokens, then a linear layer to T_f x 2 offsets (shared by all modes)."""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from retrospect.heads.base import ErrorTokenizer, RetrospectionHead
+from retrospect.heads.buffer import BufferView
+
+
+class RetS(RetrospectionHead):
+    def __init__(self, future_len: int, buffer_size: int, dim: int = 64, num_heads: int = 4, num_layers: int = 1,
+                 dropout: float = 0.0):  # fmt: skip
+        super().__init__()
+        self.tokenizer = ErrorTokenizer(future_len, dim)
+        layer = nn.TransformerEncoderLayer(dim, num_heads, 2 * dim, dropout, batch_first=True, norm_first=True)
+        self.encoder = nn.TransformerEncoder(layer, num_layers, enable_nested_tensor=False)
+        # the whole token sequence -> offsets (the paper's "linear layer maps the resulting token sequence")
+        self.out = nn.Linear(buffer_size * dim, future_len * 2)
+        nn.init.zeros_(self.out.weight)
+        nn.init.zeros_(self.out.bias)
+        self.future_len = future_len
+
+    def forward(self, loc: torch.Tensor, view: BufferView) -> torch.Tensor:
+        tokens = self.encoder(self.tokenizer(view))  # (S, B, D)
+        offset = self.out(tokens.flatten(1)).view(-1, 1, self.future_len, 2)
+        return offset.expand_as(loc)

@@ -1,0 +1,86 @@
+"""The predictor interface: one forward over N = S*R independent step samples, every head works on its output."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from retrospect.data.batch import RolloutBatch
+
+
+@dataclass
+class StepInputs:
+    """N step samples (N = S*R, flattened scenario-major), each in its own target-centric frame.
+
+    agent_history (N, A, H, 6); agent_history_valid (N, A, H); agent_type (N, A) long; agent_size (N, A, 2);
+    agent_mask (N, A); lanes (N, L, P, 2); lane_attributes (N, L, 3); lane_valid (N, L);
+    target_future (N, F, 2) and target_future_valid (N, F) (ground truth; used by losses only, never by forward).
+    """
+
+    agent_history: torch.Tensor
+    agent_history_valid: torch.Tensor
+    agent_type: torch.Tensor
+    agent_size: torch.Tensor
+    agent_mask: torch.Tensor
+    lanes: torch.Tensor
+    lane_attributes: torch.Tensor
+    lane_valid: torch.Tensor
+    target_future: torch.Tensor
+    target_future_valid: torch.Tensor
+
+    @staticmethod
+    def from_batch(batch: RolloutBatch) -> "StepInputs":
+        s, r = batch.num_scenarios, batch.num_steps
+
+        def per_scenario(t: torch.Tensor) -> torch.Tensor:  # (S, ...) -> (S*R, ...)
+            return t.unsqueeze(1).expand(s, r, *t.shape[1:]).reshape(s * r, *t.shape[1:])
+
+        def flat(t: torch.Tensor) -> torch.Tensor:  # (S, R, ...) -> (S*R, ...)
+            return t.reshape(s * r, *t.shape[2:])
+
+        return StepInputs(
+            agent_history=flat(batch.agent_history),
+            agent_history_valid=flat(batch.agent_history_valid),
+            agent_type=per_scenario(batch.agent_type),
+            agent_size=per_scenario(batch.agent_size),
+            agent_mask=per_scenario(batch.agent_mask),
+            lanes=flat(batch.lanes),
+            lane_attributes=flat(batch.lane_attributes),
+            lane_valid=flat(batch.lane_valid),
+            target_future=flat(batch.target_future),
+            target_future_valid=flat(batch.target_future_valid),
+        )
+
+
+@dataclass
+class Prediction:
+    """K trajectory modes per sample, in the sample's own frame.
+
+    loc (N, K, F, 2) final trajectories; scale (N, K, F, 2) Laplace scales (positive); logits (N, K) mode scores
+    (unnormalised); aux: model-specific tensors the model's own loss needs (e.g. stage-1 loc, lane scores).
+    """
+
+    loc: torch.Tensor
+    scale: torch.Tensor
+    logits: torch.Tensor
+    aux: dict
+
+    @property
+    def probs(self) -> torch.Tensor:
+        return self.logits.softmax(-1)
+
+
+class Predictor(nn.Module):
+    """Base class: ``forward(inputs) -> Prediction`` never reads ``inputs.target_future``;
+    ``loss(prediction, inputs) -> dict`` of named scalar losses, including ``"total"``."""
+
+    num_modes: int
+    future_len: int
+
+    def forward(self, inputs: StepInputs) -> Prediction:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def loss(self, prediction: Prediction, inputs: StepInputs) -> dict[str, torch.Tensor]:  # pragma: no cover
+        raise NotImplementedError

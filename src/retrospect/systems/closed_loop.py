@@ -1,0 +1,188 @@
+"""The LightningModule: a predictor run once over all S*R step samples, then a retrospection head step by step.
+
+The predictor's inputs never depend on earlier predictions, so it runs in one batched pass; only the (small) head
+is sequential over the R rollout steps, filling the error buffer as it goes. That keeps closed-loop training close
+to the cost of open-loop training on the same data.
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Any, Optional
+
+import lightning as L
+import torch
+from hydra.utils import instantiate
+
+from retrospect.data.batch import RolloutBatch
+from retrospect.heads.buffer import BufferView, ErrorBuffer
+from retrospect.losses.laplace import best_mode_laplace_nll
+from retrospect.metrics.displacement import RolloutDisplacementMetrics
+from retrospect.models.base import Prediction, Predictor, StepInputs
+
+log = logging.getLogger(__name__)
+
+METRIC_NAMES = ("minADE", "minFDE", "MR")
+
+
+def metric_key(stage: str, name: str, step: Optional[int] = None) -> str:
+    """The one place metric names are defined: ``val/minADE`` (final rollout step), ``val/minADE/step3``."""
+    return f"{stage}/{name}" if step is None else f"{stage}/{name}/step{step}"
+
+
+class ClosedLoopSystem(L.LightningModule):
+    """Closed-loop training of ``model`` with a retrospection ``head`` (None = the closed-loop baseline).
+
+    All arguments are plain data (dicts from the Hydra config), saved as hyperparameters, so
+    ``ClosedLoopSystem.load_from_checkpoint(path)`` rebuilds the module with no extra arguments.
+    """
+
+    def __init__(
+        self,
+        model: dict,
+        head: Optional[dict],
+        buffer_size: int,
+        num_modes: int,
+        num_steps: int,
+        future_len: int,
+        optim: dict,
+        metrics: dict,
+        buffer: dict,
+        head_loss_weight: float = 1.0,
+        figure_every_n_epochs: int = 5,
+        data_name: str = "",
+        data_config: Optional[dict] = None,
+    ):
+        super().__init__()
+        self.save_hyperparameters()
+        self.predictor: Predictor = instantiate(model)
+        head_args = {k: v for k, v in (head or {}).items() if k != "name"}
+        self.head = instantiate(head_args) if head_args.get("_target_") else None
+        self.buffer_size, self.num_modes, self.future_len = buffer_size, num_modes, future_len
+        self.store_prediction = buffer.get("store", "most_likely")
+        self.detach_buffer = bool(buffer.get("detach", True))
+        if self.store_prediction not in ("most_likely", "best"):
+            raise ValueError(f"buffer.store must be 'most_likely' or 'best', got {self.store_prediction!r}")
+        self.metric_conventions = dict(metrics)
+        self.val_metrics = RolloutDisplacementMetrics(num_steps=num_steps, k=num_modes, **metrics)
+        self.test_metrics = RolloutDisplacementMetrics(num_steps=num_steps, k=num_modes, **metrics)
+        self.results: dict[str, dict[str, list[float]]] = {}
+
+    @property
+    def head_name(self) -> str:
+        return (self.hparams.head or {}).get("name", "none")
+
+    # ---- the rollout -------------------------------------------------------------------------------------------
+    def rollout(self, batch: RolloutBatch) -> tuple[Prediction, torch.Tensor, list[BufferView]]:
+        """-> (raw prediction over S*R samples, final loc (S, R, K, F, 2), the buffer views the head saw)."""
+        s, r = batch.num_scenarios, batch.num_steps
+        inputs = StepInputs.from_batch(batch)
+        pred = self.predictor(inputs)
+        k, f = pred.loc.shape[1:3]
+        loc = pred.loc.view(s, r, k, f, 2)
+        if self.head is None:
+            return pred, loc, []
+        probs = pred.probs.view(s, r, k).detach()
+        buffer = ErrorBuffer(self.buffer_size, batch.transforms, batch.stride)
+        outs, views = [], []
+        rows = torch.arange(s, device=loc.device)
+        for step in range(r):
+            view = buffer.view(step) if step else ErrorBuffer.empty_view(s, self.buffer_size, f, loc.device, loc.dtype)
+            out = loc[:, step] + self.head(loc[:, step], view)
+            outs.append(out)
+            views.append(view)
+            if self.store_prediction == "most_likely":
+                chosen = probs[:, step].argmax(-1)
+            else:  # the mode closest to the truth: an oracle choice, only meaningful as an ablation
+                err = (out - batch.target_future[:, step, None]).norm(dim=-1).mean(-1)
+                chosen = err.argmin(-1)
+            stored = out[rows, chosen]
+            buffer.push(stored.detach() if self.detach_buffer else stored,
+                        batch.target_future[:, step], batch.target_future_valid[:, step])  # fmt: skip
+        return pred, torch.stack(outs, 1), views
+
+    def forward(self, batch: RolloutBatch) -> torch.Tensor:
+        return self.rollout(batch)[1]
+
+    def losses(self, batch: RolloutBatch) -> tuple[dict[str, torch.Tensor], Prediction, torch.Tensor]:
+        pred, final, _ = self.rollout(batch)
+        inputs = StepInputs.from_batch(batch)
+        losses = {f"model/{k}": v for k, v in self.predictor.loss(pred, inputs).items()}
+        total = losses["model/total"]
+        if self.head is not None:
+            s, r, k, f, _ = final.shape
+            head_loss = best_mode_laplace_nll(
+                final.reshape(s * r, k, f, 2), pred.scale, inputs.target_future, inputs.target_future_valid
+            )
+            losses["head/laplace_nll"] = head_loss
+            total = total + self.hparams.head_loss_weight * head_loss
+        losses["total"] = total
+        return losses, pred, final
+
+    # ---- lightning hooks ---------------------------------------------------------------------------------------
+    def training_step(self, batch: RolloutBatch, batch_idx: int) -> torch.Tensor:
+        losses, _, _ = self.losses(batch)
+        self.log_dict({f"train/{k}": v for k, v in losses.items()}, batch_size=batch.num_scenarios,
+                      prog_bar=False, on_step=True, on_epoch=True)  # fmt: skip
+        self.log("train/loss", losses["total"], prog_bar=True, batch_size=batch.num_scenarios)
+        return losses["total"]
+
+    def _eval_step(self, batch: RolloutBatch, stage: str, metrics: RolloutDisplacementMetrics) -> torch.Tensor:
+        losses, pred, final = self.losses(batch)
+        s, r = batch.num_scenarios, batch.num_steps
+        metrics.update(final, pred.probs.view(s, r, -1), batch.target_future, batch.target_future_valid)
+        self.log(f"{stage}/loss", losses["total"], batch_size=s, prog_bar=stage == "val")
+        return final
+
+    def validation_step(self, batch: RolloutBatch, batch_idx: int) -> None:
+        final = self._eval_step(batch, "val", self.val_metrics)
+        if batch_idx == 0:
+            self._first_val_batch = (batch, final.detach())
+
+    def test_step(self, batch: RolloutBatch, batch_idx: int) -> None:
+        self._eval_step(batch, "test", self.test_metrics)
+
+    def _log_metrics(self, stage: str, metrics: RolloutDisplacementMetrics) -> None:
+        values = metrics.compute()
+        metrics.reset()
+        result = {}
+        for name in METRIC_NAMES:
+            per_step = values[name]
+            result[name] = [float(v) for v in per_step]
+            self.log(metric_key(stage, name), per_step[-1], prog_bar=name == "minADE")
+            self.log(metric_key(stage, name + "_mean"), per_step.mean())
+            for i, v in enumerate(per_step, start=1):
+                self.log(metric_key(stage, name, i), v)
+        self.results[stage] = result
+
+    def on_validation_epoch_end(self) -> None:
+        self._log_metrics("val", self.val_metrics)
+        every = self.hparams.figure_every_n_epochs
+        if every and (self.current_epoch % every == 0) and hasattr(self, "_first_val_batch"):
+            self._log_figure()
+
+    def on_test_epoch_end(self) -> None:
+        self._log_metrics("test", self.test_metrics)
+
+    def _log_figure(self) -> None:
+        experiment = getattr(self.logger, "experiment", None)
+        if experiment is None or not hasattr(experiment, "add_figure") or self.trainer.sanity_checking:
+            return
+        from retrospect.viz.plots import plot_predictions
+
+        batch, final = self._first_val_batch
+        with torch.no_grad():
+            pred, _, views = self.rollout(batch)
+        s, r = batch.num_scenarios, batch.num_steps
+        buffer_errors = None
+        if views:
+            # measured past predictions per step (in that step's frame): the buffer's pred_x, pred_y columns
+            buffer_errors = [(v.features[0, :, :, :2].cpu(), v.features[0, :, :, -1].cpu() > 0) for v in views]
+        fig = plot_predictions(batch.to("cpu"), final.cpu(), pred.probs.view(s, r, -1).cpu(), 0, buffer_errors)
+        experiment.add_figure("val/predictions", fig, global_step=self.global_step)
+
+    def configure_optimizers(self) -> Any:
+        o = self.hparams.optim
+        optimizer = torch.optim.Adam(self.parameters(), lr=o["lr"], weight_decay=o.get("weight_decay", 0.0))
+        scheduler = torch.optim.lr_scheduler.StepLR(optimizer, step_size=o["step_size"], gamma=o["gamma"])
+        return {"optimizer": optimizer, "lr_scheduler": {"scheduler": scheduler, "interval": "epoch"}}

@@ -1,0 +1,125 @@
+"""``python -m retrospect.train [overrides]``: closed-loop training, then validation of the best checkpoint.
+
+Writes into its run directory: .hydra/, checkpoints/ (last.ckpt and the best), TensorBoard events, a CSV of
+metrics and ``metrics.json`` (per-rollout-step minADE / minFDE / MR of the best checkpoint on the validation split).
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import hydra
+import lightning as L
+from hydra.core.hydra_config import HydraConfig
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+
+from retrospect.config.schema import project_root, register_configs
+from retrospect.systems.closed_loop import ClosedLoopSystem
+from retrospect.utils.run_info import write_metrics_json
+
+log = logging.getLogger("retrospect.train")
+register_configs()
+CONFIG_DIR = str(Path(project_root()) / "conf")
+
+
+def build_system(cfg: DictConfig) -> ClosedLoopSystem:
+    c = lambda node: OmegaConf.to_container(node, resolve=True)  # noqa: E731
+    return ClosedLoopSystem(
+        model=c(cfg.model),
+        head=c(cfg.head),
+        buffer_size=cfg.B,
+        num_modes=cfg.K,
+        num_steps=cfg.data.steps,
+        future_len=cfg.data.future,
+        optim=c(cfg.optim),
+        metrics=c(cfg.metrics),
+        buffer=c(cfg.system.buffer),
+        head_loss_weight=cfg.system.head_loss_weight,
+        figure_every_n_epochs=cfg.system.figure_every_n_epochs,
+        data_name=cfg.data.name,
+        data_config=c(cfg.data),
+    )
+
+
+def build_datamodule(data_cfg: DictConfig | dict, agent_dropout: float = 0.0, agent_dropout_seed: int = 0):
+    data_cfg = OmegaConf.create(data_cfg) if isinstance(data_cfg, dict) else data_cfg
+    return instantiate(data_cfg, agent_dropout=agent_dropout, agent_dropout_seed=agent_dropout_seed,
+                       _recursive_=False)  # fmt: skip
+
+
+def build_trainer(cfg: DictConfig, output_dir: str) -> L.Trainer:
+    loggers = [instantiate(v) for v in (cfg.get("logger") or {}).values()]
+    callbacks = [instantiate(v) for v in (cfg.get("callbacks") or {}).values()]
+    return instantiate(cfg.trainer, logger=loggers or False, callbacks=callbacks)
+
+
+def result_record(cfg: DictConfig, system: ClosedLoopSystem, split: str, stage: str, agent_dropout: float,
+                  checkpoint: str | None) -> dict:  # fmt: skip
+    res = system.results.get(stage, {})
+    return {
+        "dataset": cfg.data.name if "data" in cfg else system.hparams.data_name,
+        "head": system.head_name,
+        "model": system.hparams.model.get("_target_", "").rsplit(".", 1)[-1],
+        "K": system.num_modes,
+        "B": system.buffer_size,
+        "R": system.hparams.num_steps,
+        "split": split,
+        "agent_dropout": agent_dropout,
+        "seed": cfg.seed,
+        "minADE": res.get("minADE"),
+        "minFDE": res.get("minFDE"),
+        "MR": res.get("MR"),
+        "metric_conventions": system.metric_conventions,
+        "checkpoint": checkpoint,
+    }
+
+
+def run(cfg: DictConfig) -> dict:
+    L.seed_everything(cfg.seed, workers=True)
+    output_dir = cfg.paths.output_dir
+    datamodule = build_datamodule(cfg.data)
+    system = build_system(cfg)
+    trainer = build_trainer(cfg, output_dir)
+    ckpt_path = cfg.ckpt_path
+    if ckpt_path == "last":
+        ckpt_path = str(Path(output_dir) / "checkpoints" / "last.ckpt")
+    trainer.fit(system, datamodule=datamodule, ckpt_path=ckpt_path)
+    best = trainer.checkpoint_callback.best_model_path if trainer.checkpoint_callback else ""
+    if cfg.trainer.get("fast_dev_run"):
+        log.info("fast_dev_run: skipping the final validation of the best checkpoint")
+        return {}
+    trainer.validate(system, datamodule=datamodule, ckpt_path=best or None, verbose=False)
+    record = result_record(cfg, system, "val", "val", 0.0, best or None)
+    for lg in trainer.loggers:
+        if hasattr(lg, "log_hyperparams") and type(lg).__name__ == "TensorBoardLogger":
+            flat = {k: str(v) for k, v in _flatten(OmegaConf.to_container(cfg, resolve=True)).items()}
+            lg.log_hyperparams(flat, {f"hparams/{m}": record[m][-1] for m in ("minADE", "minFDE", "MR")})
+    path = write_metrics_json(Path(output_dir) / "metrics.json", record)
+    log.info("final-step val minADE %.3f minFDE %.3f MR %.3f -> %s", record["minADE"][-1], record["minFDE"][-1],
+             record["MR"][-1], path)  # fmt: skip
+    print(f"run directory: {output_dir}")
+    return record
+
+
+def _flatten(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flatten(v, key + "/"))
+        else:
+            out[key] = v
+    return out
+
+
+@hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="train")
+def main(cfg: DictConfig) -> float | None:
+    record = run(cfg)
+    # returned for Hydra sweepers (e.g. Optuna) that minimise the final-step minADE
+    return record["minADE"][-1] if record.get("minADE") else None
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,40 @@
+"""What every run records about itself: git SHA, package versions, and the metrics.json results file."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from importlib import metadata
+from pathlib import Path
+
+from retrospect.config.schema import project_root
+
+_PACKAGES = ("retrospect", "torch", "lightning", "hydra-core", "torchmetrics", "numpy", "eclipse-sumo")
+
+
+def git_sha() -> str | None:
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=project_root(), capture_output=True, text=True,
+                             timeout=5)  # fmt: skip
+        return out.stdout.strip() or None
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def package_versions() -> dict[str, str]:
+    versions = {}
+    for name in _PACKAGES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            pass
+    return versions
+
+
+def write_metrics_json(path: str | Path, results: dict) -> Path:
+    """Write ``results`` plus provenance to ``path`` (pretty JSON) and return the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    payload = {**results, "git_sha": git_sha(), "versions": package_versions()}
+    path.write_text(json.dumps(payload, indent=2))
+    return path

@@ -1,0 +1,74 @@
+"""Shared fixtures: a small synthetic recording (agents on curved lanes) and the shared-data lookup."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from retrospect.data.scenario import LANE_ATTRIBUTES, AgentType, LaneMap, Recording
+
+SHARED_DATA = Path(os.environ.get("RETROSPECT_SHARED_DATA", Path(__file__).resolve().parents[1].parent / "shared" / "data"))
+
+
+def shared_path(*parts: str) -> Path:
+    """A path under the shared data folder, or skip the test saying what is missing."""
+    p = SHARED_DATA.joinpath(*parts)
+    if not p.exists():
+        pytest.skip(f"shared data {p} is absent (set RETROSPECT_SHARED_DATA to the folder holding it)")
+    return p
+
+
+def make_recording(num_agents: int = 8, num_steps: int = 60, dt: float = 0.5, seed: int = 0,
+                   gaps: bool = True) -> Recording:  # fmt: skip
+    """Agents driving along arcs of different curvature and speed; a few tracks start late or end early."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(num_steps) * dt
+    pos = np.zeros((num_agents, num_steps, 2))
+    yaw = np.zeros((num_agents, num_steps))
+    valid = np.ones((num_agents, num_steps), bool)
+    for a in range(num_agents):
+        speed = rng.uniform(4, 12)
+        curv = rng.uniform(-0.02, 0.02)
+        start = rng.uniform(-30, 30, size=2)
+        h0 = rng.uniform(-np.pi, np.pi)
+        heading = h0 + curv * speed * t
+        if abs(curv) > 1e-6:
+            x = start[0] + (np.sin(heading) - np.sin(h0)) / curv
+            y = start[1] - (np.cos(heading) - np.cos(h0)) / curv
+        else:
+            x = start[0] + speed * t * np.cos(h0)
+            y = start[1] + speed * t * np.sin(h0)
+        pos[a] = np.stack([x, y], -1)
+        yaw[a] = heading
+        if gaps and a % 3 == 2:
+            valid[a, : num_steps // 3] = False
+    vel = np.gradient(pos, dt, axis=1)
+    pos[~valid] = 0
+    yaw[~valid] = 0
+    vel[~valid] = 0
+    lanes = []
+    for k in range(4):
+        s = np.linspace(-100, 100, 41)
+        lanes.append(np.stack([s, np.full_like(s, -20 + 13 * k)], -1) if k % 2 == 0 else np.stack([np.full_like(s, -20 + 13 * k), s], -1))
+    attrs = np.zeros((len(lanes), len(LANE_ATTRIBUTES)), np.float32)
+    attrs[:, 1] = 13.9
+    return Recording(
+        source_id=f"synthetic-{seed}",
+        dt=dt,
+        positions=pos.astype(np.float32),
+        headings=yaw.astype(np.float32),
+        velocities=vel.astype(np.float32),
+        valid=valid,
+        sizes=np.tile([[4.5, 1.9]], (num_agents, 1)).astype(np.float32),
+        types=np.full(num_agents, int(AgentType.VEHICLE), np.int8),
+        agent_ids=[f"veh{a}" for a in range(num_agents)],
+        lanes=LaneMap(lanes, attrs, [f"lane{k}" for k in range(len(lanes))]),
+    )
+
+
+@pytest.fixture
+def recording() -> Recording:
+    return make_recording()
