@@ -2,6 +2,7 @@
 # config is composed here (default: the one the checkpoint was trained on, via its run dir) and can be overridden.
 defaults:
   - /schema/eval_root@_here_
+  - _self_
   - data: sumo
   - trainer: default
   - logger: tensorboard
@@ -9,7 +10,6 @@ defaults:
   - eval: default
   - hydra: default
   - optional local: default
-  - _self_
 
 task_name: eval
 seed: 0

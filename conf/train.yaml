@@ -1,7 +1,8 @@
 # Spine config of `python -m retrospect.train`. Order: schema, data, model, head, trainer, logger, callbacks,
-# paths, eval, hydra, experiment, debug; _self_ last so experiments and debug presets may override everything.
+# paths, eval, hydra, experiment, debug; _self_ right after the schema so experiments and debug presets override it.
 defaults:
   - /schema/train@_here_
+  - _self_
   - data: sumo
   - model: laformer_nuscenes
   - head: ret_c
@@ -14,7 +15,6 @@ defaults:
   - optional local: default
   - experiment: null
   - debug: null
-  - _self_
 
 task_name: train
 seed: 0

@@ -1,2 +1,3 @@
-# Machine-local overrides (gitignored copies welcome); empty by default.
+# @package _global_
+# Machine-local overrides (e.g. data.num_workers, paths.cache_dir); empty by default.
 {}

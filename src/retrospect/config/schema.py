@@ -141,6 +141,32 @@ class EvalRootConfig:
     logger: Any = field(default_factory=dict)
 
 
+@dataclass
+class DataCliConfig:
+    """Root of ``data_cli.yaml``."""
+
+    task_name: str = "data"
+    seed: int = 0
+    plot: Optional[str] = None
+    plot_index: int = 0
+    rebuild: bool = False
+    paths: PathsConfig = field(default_factory=PathsConfig)
+    data: Any = MISSING
+
+
+@dataclass
+class TablesConfig:
+    """Root of ``tables.yaml``."""
+
+    stage: str = "all"
+    out_dir: str = MISSING
+    experiments: list = field(default_factory=lambda: ["main", "ood", "buffer"])
+    overrides: list = field(default_factory=list)
+    sweeps: dict = field(default_factory=dict)
+    ood: Any = field(default_factory=lambda: {"from": "main", "agent_dropout": 0.1})
+    paths: PathsConfig = field(default_factory=PathsConfig)
+
+
 #: Modules whose ``CONFIG`` dataclass is the schema of one source, stored as ``schema/source/<name>``.
 SOURCE_SCHEMAS = {
     "sumo": "retrospect.data.sources.sumo.source",
@@ -164,6 +190,8 @@ def register_configs() -> None:
     cs = ConfigStore.instance()
     cs.store(group="schema", name="train", node=TrainConfig)
     cs.store(group="schema", name="eval_root", node=EvalRootConfig)
+    cs.store(group="schema", name="data_cli", node=DataCliConfig)
+    cs.store(group="schema", name="tables", node=TablesConfig)
     cs.store(group="schema", name="data", node=DataConfig)
     cs.store(group="schema", name="head", node=HeadConfig)
     for group, table in (("schema/source", SOURCE_SCHEMAS), ("schema/model", MODEL_SCHEMAS)):

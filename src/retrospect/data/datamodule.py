@@ -15,7 +15,7 @@ import lightning as L
 import numpy as np
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
-from torch.utils.data import DataLoader, Dataset
+from torch.utils.data import DataLoader, Dataset, Sampler
 
 from retrospect.data.batch import collate_rollouts
 from retrospect.data.rollout import DiscardCounter, RolloutSpec
@@ -24,6 +24,23 @@ from retrospect.data.transforms import AgentDropout
 from retrospect.errors import CacheError, NoScenariosError
 
 log = logging.getLogger(__name__)
+
+
+class EpochShuffleSampler(Sampler[int]):
+    """A fresh permutation per epoch drawn from (seed, epoch) alone: resuming from a checkpoint replays exactly the
+    order an uninterrupted run would see (Lightning calls ``set_epoch`` on samplers that have it)."""
+
+    def __init__(self, size: int, seed: int):
+        self.size, self.seed, self.epoch = size, seed, 0
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = epoch
+
+    def __len__(self) -> int:
+        return self.size
+
+    def __iter__(self):
+        return iter(np.random.default_rng([self.seed, self.epoch]).permutation(self.size).tolist())
 
 
 class RolloutDataset(Dataset):
@@ -151,10 +168,11 @@ class RolloutDataModule(L.LightningDataModule):
         return RolloutDataset(self.stores[split], self.limit_val, transform)
 
     def _loader(self, split: str, shuffle: bool, batch_size: int) -> DataLoader:
+        dataset = self.dataset(split)
         return DataLoader(
-            self.dataset(split),
+            dataset,
             batch_size=batch_size,
-            shuffle=shuffle,
+            sampler=EpochShuffleSampler(len(dataset), self.seed) if shuffle else None,
             num_workers=self.num_workers,
             collate_fn=partial(collate_rollouts, spec=self.spec),
             persistent_workers=self.num_workers > 0,

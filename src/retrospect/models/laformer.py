@@ -17,6 +17,8 @@ Deviations from the official code, on purpose:
   * A data set without lanes works (no lane tokens, the lane loss is skipped); the official code asserts lanes.
   * The dense lane label is computed in the loss from the ground truth and the lane polylines (nearest segment,
     point-to-polyline distance), not in preprocessing.
+  * Dropout on the attention weights is a separate ``attention_dropout`` (default 0; the official layers use 0.1
+    there as everywhere): with it the fused CPU attention kernel cannot be used. Set 0.1 for the official setting.
   * The never-called layers of the official checkpoint (``layers`` lists, ``point_level_cross_attention``, the
     key bias of the global graph) are not built.
 """
@@ -63,7 +65,8 @@ class LAformerConfig:
     lane_heads: int = 32  # dense-lane cross-attentions (official nhead=32)
     topk: int = 2  # lanes kept per future step
     latent_dim: int = 2  # official z_size; sampled in training only, zero at eval; 0 removes it
-    dropout: float = 0.1  # nn.TransformerDecoderLayer's default, which the official code keeps
+    dropout: float = 0.1  # nn.TransformerDecoderLayer's default, which the official code keeps (sublayer outputs)
+    attention_dropout: float = 0.0  # official: 0.1 on attention weights too; 0 keeps the fused kernel (CPU speed)
     refine: bool = True  # second stage (official ``stage_two``)
     lane_loss_weight: float = 0.9  # 0.9 nuScenes, 10 Argoverse
     offset_loss_weight: float = 5.0
@@ -123,6 +126,7 @@ class LAformer(Predictor):
         topk: int = 2,
         latent_dim: int = 2,
         dropout: float = 0.1,
+        attention_dropout: float = 0.0,
         refine: bool = True,
         lane_loss_weight: float = 0.9,
         offset_loss_weight: float = 5.0,
@@ -138,14 +142,15 @@ class LAformer(Predictor):
 
         self.agent_encoder = PolylineGRUEncoder(AGENT_POINT_DIM, h, residual=True)
         self.lane_encoder = PolylineGRUEncoder(LANE_VECTOR_DIM, h, residual=False)
-        self.agent_to_lane = MaskedTransformerDecoder(h, fusion_heads, h, fusion_layers, dropout)
-        self.lane_to_agent = MaskedTransformerDecoder(h, fusion_heads, h, fusion_layers, dropout)
+        ad = attention_dropout
+        self.agent_to_lane = MaskedTransformerDecoder(h, fusion_heads, h, fusion_layers, dropout, ad)
+        self.lane_to_agent = MaskedTransformerDecoder(h, fusion_heads, h, fusion_layers, dropout, ad)
         self.global_graph = GlobalGraphRes(h)
 
-        self.lane_attention = MaskedTransformerDecoder(h, lane_heads, h, 1, dropout)
+        self.lane_attention = MaskedTransformerDecoder(h, lane_heads, h, 1, dropout, ad)
         self.lane_scorer = DecoderResCat(h, 3 * h, future_len)
         self.topk_proj = MLP(h + 1, h)
-        self.topk_aggregation = MaskedTransformerDecoder(h, lane_heads, h, 1, dropout)
+        self.topk_aggregation = MaskedTransformerDecoder(h, lane_heads, h, 1, dropout, ad)
 
         self.mode_proj = nn.Sequential(nn.Linear(2 * h, num_modes * h), nn.LayerNorm(num_modes * h), nn.ReLU())
         self.pi = mlp_head(2 * h, h, 1, depth=3)

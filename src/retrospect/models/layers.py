@@ -193,12 +193,17 @@ class MaskedMultiheadAttention(nn.Module):
 
 
 class MaskedTransformerDecoderLayer(nn.Module):
-    """Post-norm decoder layer like ``nn.TransformerDecoderLayer`` (self-attn, cross-attn, ReLU FF), with masks."""
+    """Post-norm decoder layer like ``nn.TransformerDecoderLayer`` (self-attn, cross-attn, ReLU FF), with masks.
 
-    def __init__(self, dim: int, heads: int, ff_dim: int, dropout: float) -> None:
+    ``dropout`` acts on the sublayer outputs and the FF hidden layer, ``attention_dropout`` on the attention weights
+    (``nn.TransformerDecoderLayer`` uses one value for both). Attention-weight dropout forces the unfused attention
+    kernel, 2-4x slower on CPU for LAformer's 32-head lane attention.
+    """
+
+    def __init__(self, dim: int, heads: int, ff_dim: int, dropout: float, attention_dropout: float = 0.0) -> None:
         super().__init__()
-        self.self_attn = MaskedMultiheadAttention(dim, heads, dropout)
-        self.cross_attn = MaskedMultiheadAttention(dim, heads, dropout)
+        self.self_attn = MaskedMultiheadAttention(dim, heads, attention_dropout)
+        self.cross_attn = MaskedMultiheadAttention(dim, heads, attention_dropout)
         self.ff = nn.Sequential(nn.Linear(dim, ff_dim), nn.ReLU(inplace=True), nn.Dropout(dropout), nn.Linear(ff_dim, dim))
         self.norm1, self.norm2, self.norm3 = nn.LayerNorm(dim), nn.LayerNorm(dim), nn.LayerNorm(dim)
         self.drop = nn.Dropout(dropout)
@@ -214,10 +219,12 @@ class MaskedTransformerDecoderLayer(nn.Module):
 class MaskedTransformerDecoder(nn.Module):
     """A stack of ``MaskedTransformerDecoderLayer`` (x (B, T, D) attends to itself, then to memory (B, S, D))."""
 
-    def __init__(self, dim: int, heads: int, ff_dim: int, num_layers: int, dropout: float) -> None:
+    def __init__(
+        self, dim: int, heads: int, ff_dim: int, num_layers: int, dropout: float, attention_dropout: float = 0.0
+    ) -> None:
         super().__init__()
         self.layers = nn.ModuleList(
-            [MaskedTransformerDecoderLayer(dim, heads, ff_dim, dropout) for _ in range(num_layers)]
+            [MaskedTransformerDecoderLayer(dim, heads, ff_dim, dropout, attention_dropout) for _ in range(num_layers)]
         )
 
     def forward(

@@ -16,7 +16,7 @@ from hydra.utils import instantiate
 
 from retrospect.data.batch import RolloutBatch
 from retrospect.heads.buffer import BufferView, ErrorBuffer
-from retrospect.losses.laplace import best_mode_laplace_nll
+from retrospect.losses.laplace import multimodal_laplace_loss, sample_mean
 from retrospect.metrics.displacement import RolloutDisplacementMetrics
 from retrospect.models.base import Prediction, Predictor, StepInputs
 
@@ -110,12 +110,15 @@ class ClosedLoopSystem(L.LightningModule):
         losses = {f"model/{k}": v for k, v in self.predictor.loss(pred, inputs).items()}
         total = losses["model/total"]
         if self.head is not None:
+            # the corrected output is scored like the predictor's own: best-mode Laplace NLL + soft mode targets
             s, r, k, f, _ = final.shape
-            head_loss = best_mode_laplace_nll(
-                final.reshape(s * r, k, f, 2), pred.scale, inputs.target_future, inputs.target_future_valid
-            )
-            losses["head/laplace_nll"] = head_loss
-            total = total + self.hparams.head_loss_weight * head_loss
+            valid = inputs.target_future_valid
+            parts = multimodal_laplace_loss(final.reshape(s * r, k, f, 2), pred.scale, pred.logits,
+                                            inputs.target_future, valid)  # fmt: skip
+            has_target = valid.any(-1)
+            losses["head/reg"] = sample_mean(parts["reg"], has_target)
+            losses["head/cls"] = sample_mean(parts["cls"], has_target)
+            total = total + self.hparams.head_loss_weight * (losses["head/reg"] + losses["head/cls"])
         losses["total"] = total
         return losses, pred, final
 

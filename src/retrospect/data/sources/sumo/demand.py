@@ -30,7 +30,7 @@ class DriverSettings:
     drawn from uniformly per type, so repeating an entry weights it.
     """
 
-    num_types: int = 60
+    num_driver_types: int = 60
     car_follow_models: tuple[str, ...] = ("IDM", "IDM", "Krauss")
     speed_factor: tuple[float, float] = (0.7, 1.3)  # x lane speed limit
     accel: tuple[float, float] = (1.0, 4.0)  # m/s^2
@@ -40,19 +40,19 @@ class DriverSettings:
     min_gap: tuple[float, float] = (1.5, 3.5)  # m, standstill gap
     lc_speed_gain: tuple[float, float] = (0.2, 5.0)  # eagerness to change lanes for speed
     lc_assertive: tuple[float, float] = (0.5, 3.0)  # willingness to accept small gaps
-    length: tuple[float, float] = (3.8, 5.4)  # m (visible to the model through RolloutSample.sizes)
-    width: tuple[float, float] = (1.65, 2.0)  # m
+    vehicle_length: tuple[float, float] = (3.8, 5.4)  # m (visible to the model through RolloutSample.sizes)
+    vehicle_width: tuple[float, float] = (1.65, 2.0)  # m
 
     def check(self) -> None:
-        if self.num_types < 1:
-            raise ValueError(f"num_driver_types must be >= 1, got {self.num_types}")
+        if self.num_driver_types < 1:
+            raise ValueError(f"num_driver_types must be >= 1, got {self.num_driver_types}")
         unknown = set(self.car_follow_models) - set(CAR_FOLLOW_MODELS)
         if not self.car_follow_models or unknown:
             raise ValueError(
                 f"car_follow_models must be a non-empty list of {CAR_FOLLOW_MODELS}, got {list(self.car_follow_models)}"
             )
         for name in ("speed_factor", "accel", "decel", "tau", "sigma", "min_gap", "lc_speed_gain", "lc_assertive",
-                     "length", "width"):
+                     "vehicle_length", "vehicle_width"):
             lo, hi = getattr(self, name)
             if not 0 <= lo <= hi:
                 raise ValueError(f"{name} must be a range [lo, hi] with 0 <= lo <= hi, got [{lo}, {hi}]")
@@ -79,14 +79,14 @@ class DriverType:
 
 
 def sample_driver_types(rng: np.random.Generator, settings: DriverSettings) -> list[DriverType]:
-    """Draw ``settings.num_types`` driver types."""
+    """Draw ``settings.num_driver_types`` driver types."""
     types = []
-    for i in range(settings.num_types):
-        u = {name: float(rng.uniform(*getattr(settings, name))) for name in (
-            "speed_factor", "accel", "decel", "tau", "sigma", "min_gap", "lc_speed_gain", "lc_assertive", "length",
-            "width")}
+    traits = ("speed_factor", "accel", "decel", "tau", "sigma", "min_gap", "lc_speed_gain", "lc_assertive")
+    for i in range(settings.num_driver_types):
+        u = {name: float(rng.uniform(*getattr(settings, name))) for name in traits}
+        length, width = float(rng.uniform(*settings.vehicle_length)), float(rng.uniform(*settings.vehicle_width))
         model = str(rng.choice(list(settings.car_follow_models)))
-        types.append(DriverType(id=f"driver{i:03d}", car_follow_model=model, **u))
+        types.append(DriverType(f"driver{i:03d}", model, **u, length=length, width=width))
     return types
 
 

@@ -26,7 +26,7 @@ class NetworkSettings:
     lane_numbers: tuple[int, int] = (1, 3)
     edge_length: tuple[float, float] = (100.0, 220.0)
     speed_limit: tuple[float, float] = (11.1, 16.7)
-    size: tuple[int, int] = (3, 5)
+    network_size: tuple[int, int] = (3, 5)  # junctions per side (grid), rings (spider), cells per side (random)
     random_lane_fraction: float = 0.5
 
     def check(self) -> None:
@@ -39,7 +39,7 @@ class NetworkSettings:
             raise ValueError(
                 f"junction_types must be a non-empty subset of {JUNCTION_TYPES}, got {list(self.junction_types)}"
             )
-        for name, lo_min in (("lane_numbers", 1), ("edge_length", 20.0), ("speed_limit", 1.0), ("size", 2)):
+        for name, lo_min in (("lane_numbers", 1), ("edge_length", 20.0), ("speed_limit", 1.0), ("network_size", 2)):
             lo, hi = getattr(self, name)
             if not lo_min <= lo <= hi:
                 raise ValueError(f"{name} must be a range [lo, hi] with {lo_min} <= lo <= hi, got [{lo}, {hi}]")
@@ -114,7 +114,7 @@ def sample_network(rng: np.random.Generator, settings: NetworkSettings, seed: in
         random_lanes=bool(rng.random() < settings.random_lane_fraction),
         edge_length=float(rng.uniform(*settings.edge_length)),
         speed_limit=float(rng.uniform(*settings.speed_limit)),
-        size=int(rng.integers(settings.size[0], settings.size[1] + 1)),
+        size=int(rng.integers(settings.network_size[0], settings.network_size[1] + 1)),
         arms=int(rng.integers(4, 8)),
         seed=seed,
     )

@@ -1,0 +1,37 @@
+# Argoverse 1.1 forecasting, the paper's closed-loop preprocessing: the 50 frames (resampled to a regular 10 Hz grid)
+# hold R=5 rollout steps 0.1 s apart, each with 1.6 s of history (16 points incl. the current one, so history=15)
+# and 3 s of future; the last step's current time is the benchmark's observation end (t0 + 1.9 s).
+defaults:
+  - /schema/data@_here_
+  - /schema/source/argoverse1@source
+  - _self_
+
+name: argoverse
+dt: 0.1
+history: 15
+future: 30
+steps: 5
+stride: 1
+cache_dir: ${paths.cache_dir}
+seed: ${seed}
+
+source:
+  _target_: retrospect.data.sources.argoverse1.Argoverse1Source
+  # The 300-sequence sample (one folder, split by val_fraction). For the full data set:
+  #   data.source.root=/path/to/argoverse1 'data.source.split_dirs={train: train/data, val: val/data}'
+  root: ${paths.shared_data}/argoverse1_forecasting
+  split_dirs: null
+  val_fraction: 0.2
+  split_seed: 0
+  limit_files: null
+  map_dir: null              # folder with pruned_argoverse_{MIA_10316,PIT_10314}_vector_map.xml; null: no lanes
+  dt: ${..dt}
+  max_gap: 0.3               # s; larger timestamp gaps inside the needed span reject the sequence (timestamp_gap)
+  edge_tolerance: 0.05       # s; grid points this close beyond a track's ends take the end value
+  grid_tolerance: 0.01       # s; sequences with timestamps further off the grid count as "resampled"
+  heading_lag: 5             # heading = direction of the displacement over the last 5 steps (0.5 s)
+  heading_min_displacement: 0.5
+  map_margin: 10.0
+  on_bad_sequence: error     # error | skip (counted as bad_sequence:<reason>)
+  max_coordinate: 1.0e6
+  max_jump: 50.0

@@ -1,0 +1,16 @@
+# @package _global_
+# The paper's nuScenes setting on the embedded SUMO data: LAformer (nuScenes preset), K=5, B=6, R=7 at 2 Hz.
+# CPU recipe (2 cores): one run in about 15 minutes. Sweep the heads with -m head=none,ret_s,ret_c.
+defaults:
+  - override /data: sumo
+  - override /model: laformer_nuscenes
+  - override /head: ret_c
+
+K: 5
+B: 6
+trainer:
+  max_epochs: 8
+optim:
+  lr: 1.0e-3
+  step_size: 3
+  gamma: 0.3

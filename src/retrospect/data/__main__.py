@@ -1,0 +1,47 @@
+"""``python -m retrospect.data data=<name>``: build or load the cache, print counts, optionally draw a rollout."""
+
+from __future__ import annotations
+
+import json
+import logging
+import shutil
+from pathlib import Path
+
+import hydra
+from omegaconf import DictConfig
+
+from retrospect.config.schema import project_root, register_configs
+
+log = logging.getLogger("retrospect.data")
+register_configs()
+
+
+@hydra.main(version_base="1.3", config_path=str(Path(project_root()) / "conf"), config_name="data_cli")
+def main(cfg: DictConfig) -> None:
+    from retrospect.train import build_datamodule
+
+    dm = build_datamodule(cfg.data)
+    if cfg.rebuild:
+        root = dm.split_dir("train").parent
+        if root.exists():
+            shutil.rmtree(root)
+    dm.prepare_data()
+    dm.setup()
+    summary = dm.summary()
+    print(json.dumps({"data": cfg.data.name, **summary}, indent=2))
+    if cfg.plot:
+        from retrospect.viz.plots import plot_rollout
+
+        ds = dm.dataset("val")
+        from retrospect.data.batch import collate_rollouts
+
+        batch = collate_rollouts([ds[cfg.plot_index]], dm.spec)
+        fig = plot_rollout(batch, 0)
+        out = Path(cfg.plot)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(out, dpi=110, bbox_inches="tight")
+        print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()

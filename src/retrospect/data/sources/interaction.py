@@ -1,0 +1,664 @@
+"""INTERACTION v1.0 drone recordings ("DR_" locations) -> closed-loop rollout samples.
+
+Layout (as in the official release's ``recorded_trackfiles/`` and ``maps/``)::
+
+    <root>/<location>/vehicle_tracks_XXX.csv[.gz]      one continuous recording (~300 s, 10 Hz)
+    <root>/<location>/pedestrian_tracks_XXX.csv[.gz]   optional, same recording (no heading or size)
+    <map_dir>/<location>.osm                           Lanelet2 map in lat/lon
+
+Every recording becomes one ``Recording`` (frame_id -> time index) with the lanelet centerlines of its location;
+every vehicle tracked for a whole window yields rollouts (``cut_rollouts`` with a configurable hop). Train and
+validation are split by recording file, so windows of one recording never land in both splits.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import logging
+import re
+import zlib
+from dataclasses import dataclass, field
+from enum import Enum
+from pathlib import Path
+from typing import Iterator, Optional
+
+import numpy as np
+import pandas as pd
+from omegaconf import MISSING
+
+from retrospect.data.rollout import DiscardCounter, RolloutSample, RolloutSpec, cut_rollouts
+from retrospect.data.scenario import LANE_ATTRIBUTES, AgentType, LaneMap, Recording
+from retrospect.errors import DataSourceError, NoScenariosError
+
+log = logging.getLogger(__name__)
+
+
+# --------------------------------------------------------------------------------------------------- errors
+class InteractionDataError(DataSourceError):
+    """Bad INTERACTION input (a track file or a map)."""
+
+
+class MissingColumnError(InteractionDataError):
+    """A track file lacks a column of the official schema."""
+
+
+class CorruptFileError(InteractionDataError):
+    """A track file cannot be read at all (truncated gzip, CSV parse error, wrong encoding)."""
+
+
+class BadTrackError(InteractionDataError):
+    """A row of a track file is invalid (missing value, absurd coordinate, jump, duplicate frame, ...)."""
+
+
+class UnknownAgentTypeError(BadTrackError):
+    """A row's ``agent_type`` is not one INTERACTION uses."""
+
+
+class MissingMapError(InteractionDataError):
+    """The Lanelet2 map of a location is not where the config says."""
+
+
+class MapLoadError(InteractionDataError):
+    """lanelet2 could not read a map, or is not installed."""
+
+
+class UnknownSplitError(DataSourceError):
+    """A split name the source does not provide."""
+
+
+class BadInputPolicy(str, Enum):
+    """What to do with bad input: raise a named error, or drop it and count it in the discards by reason."""
+
+    error = "error"
+    skip = "skip"
+
+
+# --------------------------------------------------------------------------------------------------- schema
+VEHICLE_COLUMNS = ("track_id", "frame_id", "timestamp_ms", "agent_type", "x", "y", "vx", "vy", "psi_rad", "length", "width")
+PEDESTRIAN_COLUMNS = ("track_id", "frame_id", "timestamp_ms", "agent_type", "x", "y", "vx", "vy")
+
+#: INTERACTION ``agent_type`` labels. The data set does not separate pedestrians from cyclists
+#: ("pedestrian/bicycle"); both are vulnerable road users, mapped to PEDESTRIAN.
+AGENT_TYPES = {
+    "car": AgentType.VEHICLE,
+    "truck": AgentType.VEHICLE,
+    "bus": AgentType.VEHICLE,
+    "pedestrian/bicycle": AgentType.PEDESTRIAN,
+    "pedestrian": AgentType.PEDESTRIAN,
+    "bicycle": AgentType.CYCLIST,
+}
+
+#: Pedestrian files carry no size; a nominal footprint (m) so the size feature is not zero.
+PEDESTRIAN_SIZE = (0.8, 0.8)
+#: Below this speed (m/s) a pedestrian's heading from velocity is noise: keep the previous one.
+PEDESTRIAN_MIN_SPEED = 0.2
+#: Lanelet subtypes that are not driven on (Lanelet2 tagging spec); their centerlines are not lanes.
+NON_DRIVABLE_SUBTYPES = {"crosswalk", "walkway", "stairs", "exit", "emergency_lane"}
+
+_SPEED = re.compile(r"^\s*(\d+(?:\.\d+)?)\s*(mph|kmh|km/h|kph|mps|m/s)?\s*$", re.IGNORECASE)
+_SPEED_UNITS = {"mph": 0.44704, "kmh": 1 / 3.6, "km/h": 1 / 3.6, "kph": 1 / 3.6, "mps": 1.0, "m/s": 1.0, None: 1 / 3.6}
+
+
+@dataclass
+class InteractionSourceConfig:
+    """Schema of ``data.source`` for INTERACTION (checked by Hydra at composition)."""
+
+    _target_: str = "retrospect.data.sources.interaction.InteractionSource"
+    root: str = MISSING  # folder holding <location>/vehicle_tracks_XXX.csv[.gz] (the release's recorded_trackfiles)
+    map_dir: str = MISSING  # folder holding <location>.osm
+    dt: float = 0.1  # seconds per timestep; a multiple of the files' frame period (10 Hz) subsamples frames
+    hop: int = 10  # timesteps between the starts of consecutive windows of one target
+    locations: Optional[list[str]] = None  # only these location folders (None = all)
+    files: Optional[list[str]] = None  # glob patterns on "<location>/<file name>" (None = all vehicle files)
+    limit_files: Optional[int] = None  # per split, the first N recordings after splitting (quick runs, tests)
+    val_list: Optional[str] = None  # official "validation-set-list" file; overrides val_fraction when given
+    val_fraction: float = 0.2  # per location, this share of recordings (at least 1 and at most n-1) is val
+    split_seed: int = 0  # seeds the per-location assignment (independent of the training seed)
+    include_pedestrians: bool = True  # add pedestrian_tracks_XXX of the same recording as context agents
+    min_target_displacement: float = 0.0  # m over a window's current+future span; below: "target_stationary"
+    on_bad_track: BadInputPolicy = BadInputPolicy.error
+    on_bad_file: BadInputPolicy = BadInputPolicy.error  # unreadable file / missing column
+    require_map: bool = True  # False: a location without map runs without lanes (counted as "map_missing")
+    max_coordinate: float = 1.0e6  # |x| or |y| above this (m) is an absurd coordinate
+    max_jump: float = 50.0  # m per frame between consecutive observations of one track
+
+
+CONFIG = InteractionSourceConfig
+
+
+@dataclass(frozen=True)
+class RecordingFile:
+    """One recording: its vehicle file and (optionally) the pedestrian file with the same index."""
+
+    location: str
+    vehicles: Path
+    pedestrians: Optional[Path] = None
+
+    @property
+    def stem(self) -> str:  # "vehicle_tracks_000"
+        return self.vehicles.name.split(".")[0]
+
+    @property
+    def name(self) -> str:
+        return f"{self.location}/{self.stem}"
+
+
+@dataclass
+class _Checks:
+    """Per-row reason codes of one file (0 = fine) and the first offending column of each bad row."""
+
+    reason: np.ndarray
+    column: np.ndarray
+    names: list[str] = field(default_factory=lambda: ["ok"])
+
+    def flag(self, mask: np.ndarray, name: str, column: str) -> None:
+        mask = np.asarray(mask, bool) & (self.reason == 0)  # keep the first reason of a row
+        if mask.any():
+            if name not in self.names:
+                self.names.append(name)
+            self.reason[mask] = self.names.index(name)
+            self.column[mask] = column
+
+
+# ------------------------------------------------------------------------------------------------ the source
+class InteractionSource:
+    """INTERACTION recordings as closed-loop rollouts; see the module docstring and ``InteractionSourceConfig``."""
+
+    splits: tuple[str, ...] = ("train", "val")
+
+    def __init__(
+        self,
+        root: str,
+        map_dir: str,
+        dt: float = 0.1,
+        hop: int = 10,
+        locations: Optional[list[str]] = None,
+        files: Optional[list[str]] = None,
+        limit_files: Optional[int] = None,
+        val_list: Optional[str] = None,
+        val_fraction: float = 0.2,
+        split_seed: int = 0,
+        include_pedestrians: bool = True,
+        min_target_displacement: float = 0.0,
+        on_bad_track: BadInputPolicy | str = BadInputPolicy.error,
+        on_bad_file: BadInputPolicy | str = BadInputPolicy.error,
+        require_map: bool = True,
+        max_coordinate: float = 1.0e6,
+        max_jump: float = 50.0,
+    ) -> None:
+        self.root = Path(root).expanduser().resolve()
+        self.map_dir = Path(map_dir).expanduser().resolve()
+        if not self.root.is_dir():
+            raise DataSourceError(
+                f"INTERACTION root {self.root} is not a folder; set data.source.root to the folder holding "
+                "<location>/vehicle_tracks_XXX.csv[.gz] (the release's recorded_trackfiles)"
+            )
+        if not dt > 0:
+            raise DataSourceError(f"data.source.dt must be positive, got {dt}")
+        if hop < 1:
+            raise DataSourceError(f"data.source.hop must be >= 1, got {hop}")
+        if not 0.0 <= val_fraction <= 1.0:
+            raise DataSourceError(f"data.source.val_fraction must lie in [0, 1], got {val_fraction}")
+        self.dt = float(dt)
+        self.hop = int(hop)
+        self.locations = list(locations) if locations is not None else None
+        self.files = list(files) if files is not None else None
+        self.limit_files = limit_files
+        self.val_list = Path(val_list).expanduser().resolve() if val_list else None
+        self.val_fraction = float(val_fraction)
+        self.split_seed = int(split_seed)
+        self.include_pedestrians = include_pedestrians
+        self.min_target_displacement = float(min_target_displacement)
+        self.on_bad_track = BadInputPolicy(getattr(on_bad_track, "value", on_bad_track))
+        self.on_bad_file = BadInputPolicy(getattr(on_bad_file, "value", on_bad_file))
+        self.require_map = require_map
+        self.max_coordinate = float(max_coordinate)
+        self.max_jump = float(max_jump)
+        self._lanes: dict[str, LaneMap] = {}
+        self._recordings = self._discover()
+        self._split_files = self._assign_splits(self._recordings)
+
+    # ---------------------------------------------------------------------------------------- files, splits
+    def _discover(self) -> list[RecordingFile]:
+        locs = sorted(p.name for p in self.root.iterdir() if p.is_dir())
+        if self.locations is not None:
+            unknown = sorted(set(self.locations) - set(locs))
+            if unknown:
+                raise DataSourceError(
+                    f"data.source.locations names {unknown}, which are not folders of {self.root} "
+                    f"(available: {locs})"
+                )
+            locs = [loc for loc in locs if loc in set(self.locations)]
+        recordings = []
+        for loc in locs:
+            found = self._by_stem(self.root / loc, "vehicle_tracks_")
+            peds = self._by_stem(self.root / loc, "pedestrian_tracks_")
+            for stem, path in sorted(found.items()):
+                ped = peds.get(stem.replace("vehicle", "pedestrian")) if self.include_pedestrians else None
+                recordings.append(RecordingFile(loc, path, ped))
+        if self.files is not None:
+            rel = [f"{r.location}/{r.vehicles.name}" for r in recordings]
+            keep: set[int] = set()
+            for pattern in self.files:
+                hits = {i for i, name in enumerate(rel) if fnmatch.fnmatchcase(name, pattern)}
+                if not hits:
+                    raise DataSourceError(
+                        f"data.source.files pattern {pattern!r} matches no vehicle track file under {self.root} "
+                        f"(patterns match '<location>/<file name>', e.g. 'DR_USA_Intersection_EP0/vehicle_tracks_000.csv.gz')"
+                    )
+                keep |= hits
+            recordings = [r for i, r in enumerate(recordings) if i in keep]
+        if not recordings:
+            raise NoScenariosError(
+                f"no INTERACTION vehicle track files (<location>/vehicle_tracks_*.csv[.gz]) under {self.root}"
+            )
+        return recordings
+
+    @staticmethod
+    def _by_stem(folder: Path, prefix: str) -> dict[str, Path]:
+        """``{stem: path}`` of ``<prefix>*.csv`` / ``.csv.gz``; the uncompressed copy wins where both exist."""
+        out: dict[str, Path] = {}
+        for path in sorted(folder.glob(f"{prefix}*.csv.gz")) + sorted(folder.glob(f"{prefix}*.csv")):
+            stem = path.name.split(".")[0]
+            if stem in out:
+                log.warning("%s and %s hold the same recording; using the uncompressed %s", out[stem], path, path.name)
+            out[stem] = path
+        return out
+
+    def _assign_splits(self, recordings: list[RecordingFile]) -> dict[str, list[RecordingFile]]:
+        """Deterministic train/val assignment by recording (never by window)."""
+        by_loc: dict[str, list[RecordingFile]] = {}
+        for r in recordings:
+            by_loc.setdefault(r.location, []).append(r)
+        val: set[str] = set()
+        if self.val_list is not None:
+            val = {name for name in self._read_val_list(self.val_list)}
+        else:
+            for loc, recs in sorted(by_loc.items()):
+                n = len(recs)
+                n_val = int(round(self.val_fraction * n))
+                if 0 < self.val_fraction < 1 and n >= 2:
+                    n_val = min(max(n_val, 1), n - 1)  # both splits see every location when it has 2+ recordings
+                # Seed per location from a stable hash (not Python's salted hash()), so adding a location
+                # does not reshuffle the others.
+                rng = np.random.default_rng([self.split_seed, zlib.crc32(loc.encode())])
+                val |= {recs[i].name for i in rng.permutation(n)[:n_val]}
+        out = {
+            "train": [r for r in recordings if r.name not in val],
+            "val": [r for r in recordings if r.name in val],
+        }
+        if self.limit_files is not None:
+            out = {k: v[: self.limit_files] for k, v in out.items()}
+        for split, recs in out.items():
+            log.info("INTERACTION %s: %d recordings (%s)", split, len(recs), ", ".join(sorted({r.location for r in recs})))
+        return out
+
+    @staticmethod
+    def _read_val_list(path: Path) -> list[str]:
+        """Parse the official list: a location line, then its ``vehicle_tracks_XXX`` lines; blank lines separate."""
+        if not path.is_file():
+            raise DataSourceError(f"data.source.val_list {path} does not exist; point it at the validation-set list or set it to null")
+        names, loc = [], None
+        for lineno, raw in enumerate(path.read_text().splitlines(), 1):
+            line = raw.strip()
+            if not line:
+                loc = None
+            elif line.startswith("vehicle_tracks_"):
+                if loc is None:
+                    raise DataSourceError(f"{path}: line {lineno}: {line!r} appears before any location line")
+                names.append(f"{loc}/{line.split('.')[0]}")
+            else:
+                loc = line
+        return names
+
+    def split_recordings(self, split: str) -> list[str]:
+        """Names ``<location>/vehicle_tracks_XXX`` of the recordings in ``split``."""
+        self._check_split(split)
+        return [r.name for r in self._split_files[split]]
+
+    def _check_split(self, split: str) -> None:
+        if split not in self.splits:
+            raise UnknownSplitError(f"INTERACTION has no split {split!r}; available: {self.splits}")
+
+    # ---------------------------------------------------------------------------------------- rollouts
+    def rollouts(self, split: str, spec: RolloutSpec, discards: DiscardCounter, seed: int) -> Iterator[RolloutSample]:
+        """Rollouts of every vehicle of every recording in ``split``, in file order.
+
+        ``seed`` is not used: cutting is deterministic and the split is fixed by ``split_seed`` so that runs with
+        different training seeds share one validation set.
+        """
+        self._check_split(split)
+        for rec_file in self._split_files[split]:
+            recording = self.load_recording(rec_file, discards)
+            if recording is None:
+                continue
+            targets = [i for i in range(recording.num_agents) if recording.types[i] == AgentType.VEHICLE]
+            yield from cut_rollouts(
+                recording, spec, discards, hop=self.hop, targets=targets,
+                min_target_displacement=self.min_target_displacement,
+            )  # fmt: skip
+
+    def recordings(self, split: str, discards: DiscardCounter | None = None) -> Iterator[Recording]:
+        """The validated recordings of ``split`` (for inspection, plots and tests)."""
+        self._check_split(split)
+        discards = DiscardCounter() if discards is None else discards
+        for rec_file in self._split_files[split]:
+            recording = self.load_recording(rec_file, discards)
+            if recording is not None:
+                yield recording
+
+    def load_recording(self, rec: RecordingFile, discards: DiscardCounter) -> Recording | None:
+        """One recording on the ``dt`` grid; None when ``on_bad_file=skip`` dropped it (counted)."""
+        try:
+            tables = [(self._read_tracks(rec.vehicles, VEHICLE_COLUMNS, discards), True)]
+            if rec.pedestrians is not None:
+                tables.append((self._read_tracks(rec.pedestrians, PEDESTRIAN_COLUMNS, discards), False))
+        except (CorruptFileError, MissingColumnError) as err:
+            if self.on_bad_file is BadInputPolicy.error:
+                raise
+            reason = "file_corrupt" if isinstance(err, CorruptFileError) else "file_missing_column"
+            discards[reason] += 1
+            log.warning("skipping recording %s (on_bad_file=skip): %s", rec.name, err)
+            return None
+        recording = self._to_recording(rec, tables, self._location_lanes(rec.location, discards))
+        recording.validate()
+        return recording
+
+    # ---------------------------------------------------------------------------------------- reading
+    def _read_tracks(self, path: Path, columns: tuple[str, ...], discards: DiscardCounter) -> pd.DataFrame:
+        """Read and check one track file; returns clean rows with a ``type`` code column.
+
+        Bad rows raise ``BadTrackError`` naming file, CSV line and track, or (``on_bad_track=skip``) drop the whole
+        track, counted once per track as ``bad_track:<reason>``.
+        """
+        try:
+            # skip_blank_lines=False keeps pandas row i on CSV line i + 2, so errors can cite the line.
+            df = pd.read_csv(path, dtype={"track_id": str, "agent_type": str}, skip_blank_lines=False)
+        except (EOFError, OSError, zlib.error, UnicodeDecodeError, pd.errors.ParserError, pd.errors.EmptyDataError) as e:
+            raise CorruptFileError(
+                f"{path}: cannot be read as a CSV track file ({type(e).__name__}: {e}); the file is probably "
+                "truncated or corrupt: re-extract it from the INTERACTION release, or set "
+                "data.source.on_bad_file=skip to drop the recording (counted)"
+            ) from e
+        missing = [c for c in columns if c not in df.columns]
+        if missing:
+            raise MissingColumnError(
+                f"{path}: missing column(s) {missing} of the INTERACTION schema {list(columns)} "
+                f"(found {list(df.columns)}); this is not an INTERACTION track file or its header is damaged"
+            )
+        n = len(df)
+        checks = _Checks(np.zeros(n, np.int8), np.full(n, "", object))
+        track = df["track_id"]
+        checks.flag(track.isna().to_numpy() | (track.astype(str).str.strip() == "").to_numpy(), "missing_value", "track_id")
+        numeric = [c for c in columns if c not in ("track_id", "agent_type")]
+        values = {}
+        for c in numeric:
+            col = df[c] if pd.api.types.is_numeric_dtype(df[c]) else pd.to_numeric(df[c], errors="coerce")
+            values[c] = col.to_numpy(np.float64)
+            checks.flag(~np.isfinite(values[c]), "missing_value", c)
+        agent = df["agent_type"].str.strip()
+        checks.flag(agent.isna().to_numpy(), "missing_value", "agent_type")
+        codes = agent.map({k: int(v) for k, v in AGENT_TYPES.items()})
+        checks.flag(codes.isna().to_numpy(), "unknown_agent_type", "agent_type")
+        frame = values["frame_id"]
+        checks.flag(np.isfinite(frame) & (frame != np.round(frame)), "non_integer_frame", "frame_id")
+        for c in ("x", "y"):
+            checks.flag(np.abs(values[c]) > self.max_coordinate, "absurd_coordinate", c)
+        if "length" in values:
+            for c in ("length", "width"):
+                checks.flag(values[c] <= 0, "invalid_size", c)
+        checks.flag(df.duplicated(["track_id", "frame_id"], keep="first").to_numpy(), "duplicate_frame", "frame_id")
+        ok = checks.reason == 0
+        frame_step = self._check_timing(path, frame, values["timestamp_ms"], ok, checks)
+        self._check_jumps(df["track_id"].to_numpy(), frame, values["x"], values["y"], checks.reason == 0, checks)
+
+        bad = np.flatnonzero(checks.reason)
+        if len(bad):
+            if self.on_bad_track is BadInputPolicy.error:
+                self._raise_row(path, df, bad[0], checks, values)
+            # Skip policy: drop every track with a bad row, once per track, under its first bad row's reason.
+            tid = track.to_numpy()
+            bad_tracks: dict[object, str] = {}
+            for i in bad:  # only the bad rows are visited (few); the clean rows stay vectorised
+                key = tid[i]
+                if isinstance(key, float) or key is None or (isinstance(key, str) and not key.strip()):
+                    discards["bad_row:missing_track_id"] += 1
+                    continue
+                bad_tracks.setdefault(key, checks.names[checks.reason[i]])
+            for reason in bad_tracks.values():
+                discards[f"bad_track:{reason}"] += 1
+            keep = ~track.isin(list(bad_tracks)).to_numpy() & (checks.reason == 0)
+            log.warning("%s: dropped %d track(s) with bad rows (on_bad_track=skip)", path, len(bad_tracks))
+        else:
+            keep = np.ones(n, bool)
+        out = pd.DataFrame({c: values[c][keep] for c in numeric})
+        out.insert(0, "track_id", track.to_numpy()[keep].astype(str))
+        out["type"] = codes.to_numpy()[keep].astype(np.int8)
+        out["line"] = np.flatnonzero(keep) + 2
+        out.attrs["frame_step"] = frame_step  # frames per dt, checked against the file's frame period
+        return out
+
+    def _check_timing(self, path: Path, frame: np.ndarray, ts: np.ndarray, ok: np.ndarray, checks: _Checks) -> int:
+        """Frame ids index time: check that timestamps follow one frame period that divides ``dt``.
+
+        Returns the number of frames per ``dt`` (1 at 10 Hz with dt 0.1; 2 subsamples to 5 Hz).
+        """
+        f, t = frame[ok], ts[ok]
+        if len(np.unique(f)) < 2:
+            return 1  # a single frame: nothing to check, nothing to subsample
+        order = np.argsort(f, kind="stable")
+        f, t = f[order], t[order]
+        step = np.diff(f) > 0
+        period = float(np.median(np.diff(t)[step] / np.diff(f)[step]))  # ms per frame (100 in INTERACTION)
+        if not period > 0:
+            raise CorruptFileError(f"{path}: timestamp_ms does not increase with frame_id; cannot derive the frame period")
+        offset = float(np.median(t - f * period))
+        checks.flag(np.abs(ts - (frame * period + offset)) > 1.0, "timestamp_mismatch", "timestamp_ms")
+        ratio = self.dt * 1000.0 / period
+        if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+            raise DataSourceError(
+                f"{path}: frames are {period:g} ms apart, so data.source.dt={self.dt} s is not a whole number of "
+                f"frames; use a multiple of {period / 1000:g} s"
+            )
+        return int(round(ratio))
+
+    def _check_jumps(self, tid: np.ndarray, frame: np.ndarray, x: np.ndarray, y: np.ndarray, ok: np.ndarray,
+                     checks: _Checks) -> None:  # fmt: skip
+        """Flag the later row of two consecutive observations of a track more than ``max_jump`` m/frame apart."""
+        idx = np.flatnonzero(ok)
+        if len(idx) < 2:
+            return
+        order = idx[np.lexsort((frame[idx], tid[idx].astype(str)))]
+        same = tid[order][1:] == tid[order][:-1]
+        gap = np.maximum(np.diff(frame[order]), 1.0)
+        dist = np.hypot(np.diff(x[order]), np.diff(y[order]))
+        jump = np.zeros(len(tid), bool)
+        jump[order[1:][same & (dist > self.max_jump * gap)]] = True
+        checks.flag(jump, "position_jump", "x,y")
+
+    def _raise_row(self, path: Path, df: pd.DataFrame, row: int, checks: _Checks, values: dict) -> None:
+        reason, column = checks.names[checks.reason[row]], checks.column[row]
+        shown = ", ".join(f"{c}={df[c].iloc[row]!r}" for c in column.split(",") if c in df.columns)
+        what = {
+            "missing_value": "a missing or non-numeric value",
+            "unknown_agent_type": f"an unknown agent_type (known: {sorted(AGENT_TYPES)})",
+            "non_integer_frame": "a non-integer frame_id",
+            "absurd_coordinate": f"a coordinate beyond +-{self.max_coordinate:g} m",
+            "invalid_size": "a non-positive length or width",
+            "duplicate_frame": "a second row for the same track and frame",
+            "timestamp_mismatch": "a timestamp_ms that does not match its frame_id",
+            "position_jump": f"a jump of more than {self.max_jump:g} m per frame from the track's previous row",
+        }[reason]
+        cls = UnknownAgentTypeError if reason == "unknown_agent_type" else BadTrackError
+        raise cls(
+            f"{path}: line {row + 2} (track_id {df['track_id'].iloc[row]!r}): {what} in column '{column}' ({shown}); "
+            "fix or remove the track, or set data.source.on_bad_track=skip to drop such tracks (counted by reason)"
+        )
+
+    # ---------------------------------------------------------------------------------------- arrays
+    def _to_recording(self, rec: RecordingFile, tables: list[tuple[pd.DataFrame, bool]], lanes: LaneMap) -> Recording:
+        """Vehicle (and pedestrian) rows -> one Recording over the recording's frame range, subsampled by dt."""
+        steps = {t.attrs["frame_step"] for t, _ in tables if len(t) > 1}
+        if len(steps) > 1:
+            raise DataSourceError(f"recording {rec.name}: its vehicle and pedestrian files have different frame periods")
+        k = steps.pop() if steps else 1
+        frames = [t["frame_id"].to_numpy() for t, _ in tables if len(t)]
+        f0 = int(min(f.min() for f in frames)) if frames else 0
+        f1 = int(max(f.max() for f in frames)) if frames else 0
+        num_steps = (f1 - f0) // k + 1
+        parts = []
+        for table, is_vehicle in tables:
+            on_grid = ((table["frame_id"].to_numpy().astype(np.int64) - f0) % k) == 0
+            parts.append(self._agent_arrays(table[on_grid], is_vehicle, f0, k, num_steps))
+        cat = {key: np.concatenate([p[key] for p in parts]) for key in parts[0] if key != "ids"}
+        return Recording(
+            source_id=f"interaction/{rec.name}",
+            dt=self.dt,
+            positions=cat["positions"],
+            headings=cat["headings"],
+            velocities=cat["velocities"],
+            valid=cat["valid"],
+            sizes=cat["sizes"],
+            types=cat["types"],
+            agent_ids=[i for p in parts for i in p["ids"]],
+            lanes=lanes,
+        )
+
+    @staticmethod
+    def _agent_arrays(table: pd.DataFrame, is_vehicle: bool, f0: int, k: int, num_steps: int) -> dict:
+        ids = sorted(table["track_id"].unique(), key=lambda s: (0, int(s), "") if s.isdigit() else (1, 0, s))
+        a_idx = pd.Categorical(table["track_id"], categories=ids).codes.astype(np.int64)
+        t_idx = (table["frame_id"].to_numpy().astype(np.int64) - f0) // k
+        n = len(ids)
+        pos = np.zeros((n, num_steps, 2), np.float32)
+        vel = np.zeros((n, num_steps, 2), np.float32)
+        yaw = np.zeros((n, num_steps), np.float32)
+        valid = np.zeros((n, num_steps), bool)
+        pos[a_idx, t_idx] = table[["x", "y"]].to_numpy()
+        vel[a_idx, t_idx] = table[["vx", "vy"]].to_numpy()
+        valid[a_idx, t_idx] = True
+        first = table.groupby("track_id", sort=False).first().reindex(ids)
+        if is_vehicle:
+            yaw[a_idx, t_idx] = np.arctan2(np.sin(table["psi_rad"]), np.cos(table["psi_rad"]))  # wrap to (-pi, pi]
+            sizes = first[["length", "width"]].to_numpy(np.float32)
+        else:
+            # No heading column: direction of the velocity; below walking noise keep the previous heading.
+            h = np.where(valid & (np.linalg.norm(vel, axis=-1) >= PEDESTRIAN_MIN_SPEED),
+                         np.arctan2(vel[..., 1], vel[..., 0]), np.nan)  # fmt: skip
+            h = pd.DataFrame(h).ffill(axis=1).fillna(0.0).to_numpy(np.float32)
+            yaw = np.where(valid, h, 0.0).astype(np.float32)
+            sizes = np.tile(np.asarray(PEDESTRIAN_SIZE, np.float32), (n, 1))
+        return {
+            "positions": pos, "velocities": vel, "headings": yaw, "valid": valid, "sizes": sizes,
+            "types": first["type"].to_numpy(np.int8), "ids": [str(i) for i in ids],
+        }  # fmt: skip
+
+    # ---------------------------------------------------------------------------------------- maps
+    def _location_lanes(self, location: str, discards: DiscardCounter) -> LaneMap:
+        if location in self._lanes:
+            return self._lanes[location]
+        path = self.map_dir / f"{location}.osm"
+        if not path.is_file():
+            if self.require_map:
+                raise MissingMapError(
+                    f"no Lanelet2 map for location {location!r}: expected {path}; put the release's maps/ folder "
+                    "there (data.source.map_dir), or set data.source.require_map=false to run without lanes"
+                )
+            discards["map_missing"] += 1  # counted per location, once per source instance
+            log.warning("no map %s: location %s runs without lanes (require_map=false)", path, location)
+            lanes = LaneMap.empty()
+        else:
+            lanes = load_lanelet_lanes(path)
+        self._lanes[location] = lanes
+        return lanes
+
+    # ---------------------------------------------------------------------------------------- cache key
+    def fingerprint(self) -> dict:
+        def stat(p: Path | None) -> list | None:
+            if p is None:
+                return None
+            s = p.stat()
+            return [str(p), s.st_size, s.st_mtime_ns]
+
+        maps = sorted({r.location for r in self._recordings})
+        return {
+            "source": "interaction",
+            "root": str(self.root),
+            "map_dir": str(self.map_dir),
+            "splits": {split: [r.name for r in recs] for split, recs in self._split_files.items()},
+            "files": [[stat(r.vehicles), stat(r.pedestrians)] for r in self._recordings],
+            "maps": [stat(self.map_dir / f"{m}.osm") if (self.map_dir / f"{m}.osm").is_file() else None for m in maps],
+            "val_list": stat(self.val_list) if self.val_list is not None else None,
+            "settings": {
+                "dt": self.dt, "hop": self.hop, "val_fraction": self.val_fraction, "split_seed": self.split_seed,
+                "include_pedestrians": self.include_pedestrians,
+                "min_target_displacement": self.min_target_displacement,
+                "on_bad_track": self.on_bad_track.value, "on_bad_file": self.on_bad_file.value,
+                "require_map": self.require_map, "max_coordinate": self.max_coordinate, "max_jump": self.max_jump,
+                "limit_files": self.limit_files,
+            },
+        }  # fmt: skip
+
+
+# ------------------------------------------------------------------------------------------------ Lanelet2
+def parse_speed(text: str | None) -> float:
+    """A Lanelet2 speed string ("15mph", "80kmh", "50") in m/s; 0 when absent or unparseable (= unknown)."""
+    if not text:
+        return 0.0
+    m = _SPEED.match(str(text))
+    if not m:
+        return 0.0
+    unit = m.group(2).lower() if m.group(2) else None
+    return float(m.group(1)) * _SPEED_UNITS[unit]
+
+
+def _truthy(value: str | None) -> bool:
+    return str(value).strip().lower() in {"yes", "true", "1"}
+
+
+def load_lanelet_lanes(path: Path) -> LaneMap:
+    """Lane centerlines of a Lanelet2 map, projected like the INTERACTION devkit (UTM projector at lat=lon=0).
+
+    Attributes: is_intersection from a lanelet tag where the map has one (INTERACTION maps have none: 0);
+    speed_limit from the lanelet's ``speed_limit`` regulatory element (``sign_type`` like "15mph") or a
+    ``speed_limit`` tag, else 0; turn_direction from a ``turn_direction`` tag (left 1, right -1), else 0.
+    """
+    try:
+        import lanelet2
+        from lanelet2.projection import UtmProjector
+    except ImportError as e:  # optional dependency (extra "interaction")
+        raise MapLoadError(
+            f"reading {path} needs the lanelet2 package: pip install lanelet2 (or pip install retrospect[interaction])"
+        ) from e
+    try:
+        lmap = lanelet2.io.load(str(path), UtmProjector(lanelet2.io.Origin(0.0, 0.0)))
+    except RuntimeError as e:
+        raise MapLoadError(f"{path}: lanelet2 could not load the map ({e}); re-extract it from the release") from e
+    turn_codes = {"left": 1.0, "right": -1.0, "straight": 0.0}
+    lines, attrs, ids = [], [], []
+    skipped = 0
+    for ll in sorted(lmap.laneletLayer, key=lambda item: item.id):
+        tags = dict(ll.attributes)
+        if tags.get("subtype") in NON_DRIVABLE_SUBTYPES:
+            continue
+        line = np.array([[p.x, p.y] for p in ll.centerline], np.float64)
+        if len(line) < 2 or not np.isfinite(line).all():
+            skipped += 1
+            continue
+        speed = parse_speed(tags.get("speed_limit"))
+        for reg in ll.regulatoryElements:
+            reg_tags = dict(reg.attributes)
+            if reg_tags.get("subtype") == "speed_limit" and not speed:
+                speed = parse_speed(reg_tags.get("sign_type") or reg_tags.get("speed_limit"))
+        lines.append(line)
+        attrs.append([
+            float(_truthy(tags.get("is_intersection", tags.get("intersection")))),
+            speed,
+            turn_codes.get(str(tags.get("turn_direction", "")).lower(), 0.0),
+        ])  # fmt: skip
+        ids.append(str(ll.id))
+    if skipped:
+        log.warning("%s: %d lanelet(s) with a degenerate centerline (< 2 finite points) are not lanes", path, skipped)
+    lanes = LaneMap(lines, np.asarray(attrs, np.float32).reshape(-1, len(LANE_ATTRIBUTES)), ids)
+    lanes.validate(str(path))
+    return lanes

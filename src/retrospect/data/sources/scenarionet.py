@@ -1,0 +1,766 @@
+"""ScenarioNet pickles (nuScenes, Waymo, nuPlan, AV2 conversions) -> continuous recordings -> rollout samples.
+
+A ScenarioNet "ScenarioDescription" is a pickled dict::
+
+    {id, version, length,
+     tracks: {track_id: {type, state: {position (T,3), heading (T,), velocity (T,2), valid (T,),
+                                       length/width/height (T,) or (T,1)}, metadata: {...}}},
+     map_features: {feature_id: {type, polyline (N,2|3) or list of tuples, polygon, speed_limit_kmh, ...}},
+     metadata: {sdc_id, ts or timestep (T,), sample_rate, tracks_to_predict, objects_of_interest, ...},
+     dynamic_map_states: {...}}
+
+Pickles are read with a *restricted* unpickler: only numpy array reconstruction, builtin containers/scalars and
+``collections`` dicts are allowed (ScenarioNet's own dict subclass is mapped to ``dict``); anything else is refused
+with ``UnsafePickleError`` naming the file and the global, so a downloaded file can never run code.
+
+The recording is resampled to the profile's ``dt`` by taking every k-th source step (nuScenes conversions are
+linearly interpolated 2 Hz keyframes at 10 Hz: k = 5, ``phase`` 0 keeps exactly the original annotations).
+Rollouts are cut with ``cut_rollouts`` for the chosen targets. Splits are assigned per scenario file, from explicit
+lists first, then by a stable hash of the scenario id into ``split_fractions`` (deterministic, order independent).
+
+This module also holds small helpers shared by the real-data adapters (nuScenes, Argoverse 2): split assignment,
+the bad-record policy, coordinate checks, lane turn direction from geometry, and file fingerprints.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import math
+import pickle
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Dict, Iterator, List, Optional
+
+import numpy as np
+from omegaconf import MISSING
+
+from retrospect.data.lanes import resample_polyline
+from retrospect.data.rollout import DiscardCounter, RolloutSample, RolloutSpec, cut_rollouts
+from retrospect.data.scenario import LANE_ATTRIBUTES, AgentType, LaneMap, Recording
+from retrospect.errors import DataSourceError, NoScenariosError
+
+log = logging.getLogger(__name__)
+
+# --------------------------------------------------------------------------------------------------------------
+# Errors
+# --------------------------------------------------------------------------------------------------------------
+
+
+class BadRecordError(DataSourceError):
+    """A record (track, row, annotation, map feature) of a data file is malformed; names file and key/row."""
+
+
+class BadFileError(DataSourceError):
+    """A data file is missing, truncated, corrupt or lacks a mandatory key/column; names the file."""
+
+
+class UnsafePickleError(BadFileError):
+    """A pickle asks for a global outside the allow-list; it was not loaded."""
+
+
+class SplitError(DataSourceError):
+    """A split is unknown, or split lists name scenarios that do not exist."""
+
+
+class MissingExtraError(DataSourceError, ImportError):
+    """An optional dependency of a source (an extra such as ``retrospect[nuscenes]``) is not installed."""
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Shared helpers (used by the nuScenes and Argoverse 2 adapters too)
+# --------------------------------------------------------------------------------------------------------------
+
+BAD_POLICIES = ("error", "skip")
+
+
+def check_choice(name: str, value: str, allowed: tuple[str, ...]) -> str:
+    if value not in allowed:
+        raise DataSourceError(f"config {name}={value!r} is not one of {allowed}; set it to one of them")
+    return value
+
+
+class BadPolicy:
+    """Applies ``on_bad_*: error|skip``: raise the error, or count it under ``<prefix>:<reason>`` and go on."""
+
+    def __init__(self, policy: str, discards: DiscardCounter, prefix: str) -> None:
+        self.skip = policy == "skip"
+        self.discards = discards
+        self.prefix = prefix
+
+    def __call__(self, error: DataSourceError, reason: str) -> None:
+        if not self.skip:
+            raise error
+        self.discards[f"{self.prefix}:{reason}"] += 1
+        log.debug("skipped (%s): %s", reason, error)
+
+
+def coordinate_problem(values: np.ndarray, limit: float) -> str | None:
+    """'non_finite' or 'absurd_coordinate' when some value is NaN/inf or beyond ``limit`` metres, else None."""
+    if not np.isfinite(values).all():
+        return "non_finite"
+    if values.size and np.abs(values).max() > limit:
+        return "absurd_coordinate"
+    return None
+
+
+def first_bad_step(values: np.ndarray, valid: np.ndarray, limit: float) -> int:
+    """Index of the first valid row of ``values`` (T, ...) that is non-finite or beyond ``limit``."""
+    rows = values.reshape(values.shape[0], -1)
+    bad = (~np.isfinite(rows).all(1) | (np.abs(np.nan_to_num(rows)) > limit).any(1)) & valid
+    return int(np.argmax(bad)) if bad.any() else -1
+
+
+def stable_fraction(key: str) -> float:
+    """A number in [0, 1) that depends only on ``key`` (not on Python's hash seed)."""
+    return int(hashlib.sha1(key.encode()).hexdigest()[:13], 16) / 16**13
+
+
+def assign_splits(
+    ids: list[str], split_lists: dict[str, list[str]], split_fractions: dict[str, float], where: str
+) -> dict[str, str]:
+    """Map each scenario id to a split: explicit ``split_lists`` first, then ``split_fractions`` by stable hash.
+
+    Ids in no list and with no fractions configured are left out (not in the returned dict).
+    """
+    known = set(ids)
+    out: dict[str, str] = {}
+    for split, names in split_lists.items():
+        missing = sorted(set(names) - known)
+        if missing:
+            raise SplitError(
+                f"{where}: split_lists.{split} names scenarios that are not there: {missing[:5]}"
+                f"{' ...' if len(missing) > 5 else ''}; fix the ids (file stems / log ids) or the root"
+            )
+        for n in names:
+            if out.get(n, split) != split:
+                raise SplitError(f"{where}: scenario {n!r} is listed in both split {out[n]!r} and {split!r}")
+            out[n] = split
+    fractions = {k: float(v) for k, v in split_fractions.items() if float(v) > 0}
+    total = sum(fractions.values())
+    if fractions:
+        bounds = np.cumsum(list(fractions.values())) / total
+        names = list(fractions)
+        for i in ids:
+            if i not in out:
+                out[i] = names[min(int(np.searchsorted(bounds, stable_fraction(i), side="right")), len(names) - 1)]
+    return out
+
+
+def lane_turn_direction(line: np.ndarray, threshold_deg: float = 30.0) -> int:
+    """-1 right, 0 straight, 1 left: heading change between the first and last fifth of the centerline."""
+    seg = np.linalg.norm(np.diff(line, axis=0), axis=1)
+    if len(seg) == 0 or seg.sum() < 1e-3:
+        return 0
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    total = s[-1]
+
+    def point(at: float) -> np.ndarray:
+        return np.array([np.interp(at, s, line[:, 0]), np.interp(at, s, line[:, 1])])
+
+    a, b = point(0.2 * total) - point(0.0), point(total) - point(0.8 * total)
+    change = math.atan2(b[1], b[0]) - math.atan2(a[1], a[0])
+    change = (change + math.pi) % (2 * math.pi) - math.pi
+    if change > math.radians(threshold_deg):
+        return 1
+    if change < -math.radians(threshold_deg):
+        return -1
+    return 0
+
+
+def crop_lanes(lanes: LaneMap, points: np.ndarray, radius: float) -> LaneMap:
+    """Keep the lanes that pass within about ``radius`` of some of ``points`` (M, 2).
+
+    Conservative grid test (cells of size ``radius``, 3x3 neighbourhood): every lane within ``radius`` is kept, a
+    few slightly farther ones may be too (``build_rollout`` selects exactly per step afterwards).
+    """
+    if len(lanes) == 0:
+        return lanes
+    if len(points) == 0:
+        return LaneMap.empty()
+    cell = max(float(radius), 1.0)
+
+    def keys(cells: np.ndarray) -> np.ndarray:
+        return cells[:, 0].astype(np.int64) * 4_000_037 + cells[:, 1].astype(np.int64)
+
+    occupied = np.unique(np.floor(points / cell).astype(np.int64), axis=0)
+    offsets = np.array([(i, j) for i in (-1, 0, 1) for j in (-1, 0, 1)], np.int64)
+    near = np.unique(keys((occupied[:, None, :] + offsets[None]).reshape(-1, 2)))
+    keep = []
+    for i, line in enumerate(lanes.centerlines):
+        dense = resample_polyline(np.asarray(line, np.float64), cell / 2)  # long straight lanes have few vertices
+        if np.isin(keys(np.floor(dense / cell).astype(np.int64)), near).any():
+            keep.append(i)
+    return LaneMap(
+        [lanes.centerlines[i] for i in keep],
+        lanes.attributes[keep].astype(np.float32).reshape(len(keep), len(LANE_ATTRIBUTES)),
+        [lanes.ids[i] for i in keep],
+    )
+
+
+class LaneIndex:
+    """All lanes of a large map (a city, a nuScenes location) with their points densified once, for fast exact
+    "lanes within radius of these few points" queries (like the devkits' lanes-in-radius helpers)."""
+
+    def __init__(self, lanes: LaneMap, spacing: float = 2.0) -> None:
+        self.lanes = lanes
+        dense = [resample_polyline(np.asarray(line, np.float64), spacing) for line in lanes.centerlines]
+        self.points = np.concatenate(dense) if dense else np.zeros((0, 2))
+        self.owner = np.concatenate([np.full(len(d), i) for i, d in enumerate(dense)]) if dense else np.zeros(0, int)
+        self.spacing = spacing
+
+    def near(self, query: np.ndarray, radius: float) -> LaneMap:
+        """Lanes with a (densified) point within ``radius`` (+ half the spacing) of one of ``query`` (M, 2)."""
+        if len(self.points) == 0 or len(query) == 0:
+            return LaneMap.empty()
+        r = radius + self.spacing / 2
+        lo, hi = query.min(0) - r, query.max(0) + r
+        cand = np.flatnonzero(((self.points >= lo) & (self.points <= hi)).all(1))
+        if len(cand) == 0:
+            return LaneMap.empty()
+        d = np.linalg.norm(self.points[cand, None, :] - query[None], axis=-1).min(1)
+        keep = np.unique(self.owner[cand[d <= r]])
+        lanes = self.lanes
+        return LaneMap(
+            [lanes.centerlines[i] for i in keep],
+            lanes.attributes[keep].astype(np.float32).reshape(len(keep), len(LANE_ATTRIBUTES)),
+            [lanes.ids[i] for i in keep],
+        )
+
+
+def lane_crop_radius(spec: RolloutSpec) -> float:
+    """Radius around target positions within which a lane can matter to ``build_rollout`` (plus one segment)."""
+    return spec.lane_radius + spec.lane_points * spec.lane_spacing
+
+
+def file_signature(path: Path) -> dict:
+    st = path.stat()
+    return {"path": str(path), "size": st.st_size, "mtime_ns": st.st_mtime_ns}
+
+
+def finite_difference_velocity(positions: np.ndarray, valid: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """Velocities (A, T, 2) from positions (A, T, 2): central differences where both neighbours are valid,
+    one-sided at track ends and gaps, zero for isolated points. ``times`` (T,) seconds."""
+    vel = np.zeros_like(positions, dtype=np.float64)
+    if positions.shape[1] < 2:
+        return vel
+    dt_fwd = np.diff(times)  # (T-1,)
+    fwd = np.diff(positions, axis=1) / dt_fwd[None, :, None]  # (A, T-1, 2)
+    ok_fwd = valid[:, 1:] & valid[:, :-1]
+    has_next = np.zeros_like(valid)
+    has_prev = np.zeros_like(valid)
+    has_next[:, :-1] = ok_fwd
+    has_prev[:, 1:] = ok_fwd
+    nxt = np.zeros_like(vel)
+    prv = np.zeros_like(vel)
+    nxt[:, :-1] = fwd
+    prv[:, 1:] = fwd
+    both = has_next & has_prev
+    vel[both] = (0.5 * (nxt + prv))[both]
+    vel[has_next & ~has_prev] = nxt[has_next & ~has_prev]
+    vel[has_prev & ~has_next] = prv[has_prev & ~has_next]
+    vel[~valid] = 0.0
+    return vel
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Restricted unpickler
+# --------------------------------------------------------------------------------------------------------------
+
+_ALLOWED_GLOBALS: dict[tuple[str, str], Any] = {}
+
+
+def _allowed_globals() -> dict[tuple[str, str], Any]:
+    if _ALLOWED_GLOBALS:
+        return _ALLOWED_GLOBALS
+    import builtins
+    import codecs
+    import collections
+
+    table: dict[tuple[str, str], Any] = {}
+    # numpy array / scalar reconstruction, under both numpy 1 and numpy 2 module names
+    try:
+        from numpy._core.multiarray import _reconstruct, scalar  # numpy >= 2
+        from numpy._core.numeric import _frombuffer
+    except ImportError:  # numpy 1.x
+        from numpy.core.multiarray import _reconstruct, scalar  # type: ignore[no-redef]
+        from numpy.core.numeric import _frombuffer  # type: ignore[no-redef]
+    for mod in ("numpy.core.multiarray", "numpy._core.multiarray"):
+        table[(mod, "_reconstruct")] = _reconstruct
+        table[(mod, "scalar")] = scalar
+    for mod in ("numpy.core.numeric", "numpy._core.numeric"):
+        table[(mod, "_frombuffer")] = _frombuffer
+    table[("numpy", "ndarray")] = np.ndarray
+    table[("numpy", "dtype")] = np.dtype
+    for name in ("dict", "list", "tuple", "set", "frozenset", "int", "float", "complex", "str", "bytes",
+                 "bytearray", "bool"):
+        table[("builtins", name)] = getattr(builtins, name)
+    table[("collections", "OrderedDict")] = collections.OrderedDict
+    table[("collections", "defaultdict")] = collections.defaultdict
+    table[("_codecs", "encode")] = codecs.encode  # protocol-2 pickles of bytes
+    # ScenarioNet's ScenarioDescription is a plain dict subclass: read it as a dict, without importing metadrive.
+    table[("metadrive.scenario.scenario_description", "ScenarioDescription")] = dict
+    table[("scenarionet.common_utils", "ScenarioDescription")] = dict
+    _ALLOWED_GLOBALS.update(table)
+    return _ALLOWED_GLOBALS
+
+
+class RestrictedUnpickler(pickle.Unpickler):
+    """Unpickler whose ``find_class`` allows only numpy arrays, builtin containers and ScenarioNet's dict class."""
+
+    def __init__(self, file, path: Path) -> None:
+        super().__init__(file)
+        self.path = path
+
+    def find_class(self, module: str, name: str) -> Any:
+        allowed = _allowed_globals()
+        if (module, name) in allowed:
+            return allowed[(module, name)]
+        # numpy dtype classes (numpy >= 1.25 pickles some dtypes as numpy.dtypes.<X>DType)
+        if module == "numpy.dtypes" and name.endswith("DType"):
+            import numpy.dtypes
+
+            return getattr(numpy.dtypes, name)
+        raise UnsafePickleError(
+            f"{self.path}: the pickle asks for global {module}.{name}, which is not on the allow-list "
+            "(numpy arrays, builtin containers, ScenarioDescription); refusing to load it. Only load ScenarioNet "
+            "files from trusted sources; if this global is harmless, extend the allow-list in "
+            "retrospect.data.sources.scenarionet"
+        )
+
+
+def load_scenario_pickle(path: Path) -> dict:
+    """Read one ScenarioNet pickle safely; a truncated/corrupt file or a refused global is a named error."""
+    try:
+        with open(path, "rb") as fh:
+            obj = RestrictedUnpickler(fh, path).load()
+    except UnsafePickleError:
+        raise
+    except FileNotFoundError as e:
+        raise BadFileError(f"{path}: file not found") from e
+    except (pickle.UnpicklingError, EOFError, ValueError, TypeError, AttributeError, IndexError, KeyError,
+            OverflowError, MemoryError) as e:
+        raise BadFileError(
+            f"{path}: not a readable ScenarioNet pickle ({type(e).__name__}: {e}); the file is truncated or "
+            "corrupt: re-download or re-convert it"
+        ) from e
+    if not isinstance(obj, dict):
+        raise BadFileError(f"{path}: top-level object is {type(obj).__name__}, expected a ScenarioDescription dict")
+    return obj
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Source
+# --------------------------------------------------------------------------------------------------------------
+
+#: ScenarioNet (MetaDriveType) object types -> AgentType; ``None`` = static object (not an agent unless asked).
+SCENARIONET_TYPES: dict[str, AgentType | None] = {
+    "VEHICLE": AgentType.VEHICLE,
+    "PEDESTRIAN": AgentType.PEDESTRIAN,
+    "CYCLIST": AgentType.CYCLIST,
+    "OTHER": AgentType.OTHER,
+    "UNSET": AgentType.OTHER,
+    "TRAFFIC_CONE": None,
+    "TRAFFIC_BARRIER": None,
+    "TRAFFIC_OBJECT": None,
+    "TRAFFIC_LIGHT": None,
+    "GROUND_PLANE": None,
+    "BUILDING": None,
+}
+
+DEFAULT_LANE_TYPES = ["LANE_SURFACE_STREET", "LANE_FREEWAY", "LANE_SURFACE_UNSTRUCTURE", "LANE_UNKNOWN"]
+TARGET_MODES = ("auto", "tracks_to_predict", "objects_of_interest", "vehicles", "agents")
+
+
+@dataclass
+class ScenarioNetSourceConfig:
+    _target_: str = "retrospect.data.sources.scenarionet.ScenarioNetSource"
+    root: str = MISSING  # folder searched recursively for *.pkl (ScenarioNet index pickles are ignored)
+    dt: float = 0.5  # profile step in s; must be a whole multiple of the source step (nuScenes 0.1 -> every 5th)
+    phase: int = 0  # first source step kept when decimating (0 = nuScenes original keyframes)
+    targets: str = "auto"  # auto (tracks_to_predict if any, else vehicles) | tracks_to_predict | ... | agents
+    sdc_as_target: bool = False  # whether the ego (metadata.sdc_id) may be a target
+    min_target_displacement: float = 0.0  # m over a window's current..future part; less -> target_stationary
+    hop: int = 1  # steps between consecutive windows of one target (1 = every sample, like the nuScenes challenge)
+    static_objects: bool = False  # keep cones/barriers as OTHER agents
+    lane_types: List[str] = field(default_factory=lambda: list(DEFAULT_LANE_TYPES))
+    split_dirs: Dict[str, str] = field(default_factory=dict)  # split -> subfolder of root holding only that split
+    split_lists: Dict[str, List[str]] = field(default_factory=dict)  # split -> scenario ids (file stem or id)
+    split_fractions: Dict[str, float] = field(default_factory=lambda: {"train": 0.8, "val": 0.2})
+    on_bad_track: str = "error"  # error | skip (count) a malformed track or lane
+    on_bad_file: str = "error"  # error | skip (count) a truncated/corrupt file or one missing mandatory keys
+    max_abs_coordinate: float = 1.0e6  # m; larger |x|, |y| is treated as corrupt
+
+
+CONFIG = ScenarioNetSourceConfig
+
+_INDEX_FILES = {"dataset_summary.pkl", "dataset_mapping.pkl"}
+
+
+class ScenarioNetSource:
+    """Rollout samples from a folder of ScenarioNet pickles (see module docstring)."""
+
+    def __init__(
+        self,
+        root: str,
+        dt: float = 0.5,
+        phase: int = 0,
+        targets: str = "auto",
+        sdc_as_target: bool = False,
+        min_target_displacement: float = 0.0,
+        hop: int = 1,
+        static_objects: bool = False,
+        lane_types: Optional[List[str]] = None,
+        split_dirs: Optional[Dict[str, str]] = None,
+        split_lists: Optional[Dict[str, List[str]]] = None,
+        split_fractions: Optional[Dict[str, float]] = None,
+        on_bad_track: str = "error",
+        on_bad_file: str = "error",
+        max_abs_coordinate: float = 1.0e6,
+    ) -> None:
+        self.root = Path(root).expanduser().resolve()
+        if not self.root.is_dir():
+            raise BadFileError(
+                f"ScenarioNet root {self.root} does not exist or is not a folder; set data.source.root to the folder "
+                "holding the converted *.pkl files"
+            )
+        if not dt > 0:
+            raise DataSourceError(f"config dt={dt} must be positive")
+        if hop < 1:
+            raise DataSourceError(f"config hop={hop} must be >= 1")
+        self.dt = float(dt)
+        self.phase = int(phase)
+        self.targets = check_choice("targets", targets, TARGET_MODES)
+        self.sdc_as_target = bool(sdc_as_target)
+        self.min_target_displacement = float(min_target_displacement)
+        self.hop = int(hop)
+        self.static_objects = bool(static_objects)
+        self.lane_types = list(DEFAULT_LANE_TYPES if lane_types is None else lane_types)
+        self.split_dirs = dict(split_dirs or {})
+        self.split_lists = {k: list(v) for k, v in (split_lists or {}).items()}
+        self.split_fractions = dict({"train": 0.8, "val": 0.2} if split_fractions is None else split_fractions)
+        self.on_bad_track = check_choice("on_bad_track", on_bad_track, BAD_POLICIES)
+        self.on_bad_file = check_choice("on_bad_file", on_bad_file, BAD_POLICIES)
+        self.max_abs_coordinate = float(max_abs_coordinate)
+        #: Counts of things that are not discards but a user should see (e.g. skipped static objects).
+        self.stats: Counter = Counter()
+
+        self._files = self._discover()
+        self.splits: tuple[str, ...] = tuple(
+            dict.fromkeys([*self.split_dirs, *self.split_lists, *[k for k, v in self.split_fractions.items() if v > 0]])
+        )
+
+    # ---- files and splits ---------------------------------------------------------------------------------
+
+    @staticmethod
+    def _pickles(folder: Path) -> list[Path]:
+        return sorted(p for p in folder.rglob("*.pkl") if p.name not in _INDEX_FILES)
+
+    def _discover(self) -> dict[str, list[Path]]:
+        """split -> files. Splits with their own folder take all of it; the rest share the root's other files."""
+        out: dict[str, list[Path]] = {}
+        own_dirs = set()
+        for split, sub in self.split_dirs.items():
+            folder = (self.root / sub).resolve()
+            if not folder.is_dir():
+                raise SplitError(f"split_dirs.{split}: folder {folder} does not exist (root {self.root})")
+            out[split] = self._pickles(folder)
+            own_dirs.add(folder)
+        rest = [p for p in self._pickles(self.root) if not any(d in p.parents for d in own_dirs)]
+        shared_splits = {k: v for k, v in self.split_lists.items() if k not in self.split_dirs}
+        fractions = {k: v for k, v in self.split_fractions.items() if k not in self.split_dirs}
+        if rest and (shared_splits or fractions):
+            by_id: dict[str, Path] = {}
+            for p in rest:
+                if p.stem in by_id:
+                    raise SplitError(f"two scenario files with the same name {p.stem!r}: {by_id[p.stem]} and {p}")
+                by_id[p.stem] = p
+            # list entries may use the file stem or the ScenarioNet id (sd_<dataset>_<version>_<id>.pkl -> <id>)
+            alias = {}
+            for stem in by_id:
+                alias[stem] = stem
+                alias.setdefault(stem.rsplit("_", 1)[-1], stem)
+            lists = {}
+            for split, names in shared_splits.items():
+                unknown = [n for n in names if n not in alias]
+                if unknown:
+                    raise SplitError(
+                        f"split_lists.{split} names scenarios not under {self.root}: {unknown[:5]}; use file stems "
+                        "or scenario ids"
+                    )
+                lists[split] = [alias[n] for n in names]
+            assignment = assign_splits(sorted(by_id), lists, fractions, str(self.root))
+            for stem in sorted(by_id):
+                if stem in assignment:
+                    out.setdefault(assignment[stem], []).append(by_id[stem])
+        return out
+
+    def files(self, split: str) -> list[Path]:
+        if split not in self.splits:
+            raise SplitError(f"unknown split {split!r}; this ScenarioNet source has splits {self.splits}")
+        return list(self._files.get(split, []))
+
+    def fingerprint(self) -> dict:
+        return {
+            "source": "scenarionet",
+            "root": str(self.root),
+            "files": {s: [file_signature(p) for p in self._files.get(s, [])] for s in self.splits},
+            "dt": self.dt,
+            "phase": self.phase,
+            "targets": self.targets,
+            "sdc_as_target": self.sdc_as_target,
+            "min_target_displacement": self.min_target_displacement,
+            "hop": self.hop,
+            "static_objects": self.static_objects,
+            "lane_types": self.lane_types,
+            "on_bad_track": self.on_bad_track,
+            "on_bad_file": self.on_bad_file,
+            "max_abs_coordinate": self.max_abs_coordinate,
+        }
+
+    # ---- reading ------------------------------------------------------------------------------------------
+
+    def rollouts(self, split: str, spec: RolloutSpec, discards: DiscardCounter, seed: int) -> Iterator[RolloutSample]:
+        """All rollouts of ``split`` in file order (``seed`` unused: nothing here is random)."""
+        files = self.files(split)
+        bad_file = BadPolicy(self.on_bad_file, discards, "bad_file")
+        for path in files:
+            try:
+                recording, targets = self.load_recording(path, discards, spec)
+            except UnsafePickleError:
+                raise  # never skipped: a refused global is a security problem the user must see
+            except BadFileError as e:
+                bad_file(e, "unreadable")
+                continue
+            if not targets:
+                discards["no_target_in_scenario"] += 1
+                continue
+            yield from cut_rollouts(
+                recording, spec, discards, hop=self.hop, targets=targets,
+                min_target_displacement=self.min_target_displacement,
+            )
+
+    def load_recording(
+        self, path: Path, discards: DiscardCounter | None = None, spec: RolloutSpec | None = None
+    ) -> tuple[Recording, list[int]]:
+        """One pickle -> (Recording on the profile's grid, target agent indices). ``spec`` only crops lanes."""
+        discards = DiscardCounter() if discards is None else discards
+        bad_track = BadPolicy(self.on_bad_track, discards, "bad_track")
+        data = load_scenario_pickle(path)
+        for key in ("tracks", "metadata", "map_features"):
+            if key not in data:
+                raise BadFileError(f"{path}: missing top-level key {key!r} (keys: {sorted(data)[:10]})")
+        meta = data["metadata"]
+        if not isinstance(meta, dict) or not isinstance(data["tracks"], dict):
+            raise BadFileError(f"{path}: 'metadata' and 'tracks' must be dicts")
+        src_dt, n_src = self._source_timing(path, data)
+        ratio = self.dt / src_dt
+        k = int(round(ratio))
+        if k < 1 or abs(ratio - k) > 1e-3:
+            raise BadFileError(
+                f"{path}: profile dt {self.dt} s is not a whole multiple of the source step {src_dt} s; "
+                f"choose data.dt as k * {src_dt}"
+            )
+        if not 0 <= self.phase < k:
+            raise DataSourceError(f"config phase={self.phase} must be in 0..{k - 1} for dt {self.dt} / {src_dt}")
+        keep = np.arange(self.phase, n_src, k)
+
+        sdc = str(meta.get("sdc_id", ""))
+        ids, types, pos, yaw, vel, valid, sizes = [], [], [], [], [], [], []
+        for tid, track in data["tracks"].items():
+            tid = str(tid)
+            parsed = self._parse_track(path, tid, track, n_src, bad_track)
+            if parsed is None:
+                continue
+            a_type, p, h, v, ok, size = parsed
+            ok = ok[keep]
+            if not ok.any():
+                self.stats["track_without_samples_on_grid"] += 1
+                continue
+            ids.append(tid)
+            types.append(int(a_type))
+            pos.append(np.where(ok[:, None], p[keep], 0.0))
+            yaw.append(np.where(ok, h[keep], 0.0))
+            vel.append(np.where(ok[:, None], v[keep], 0.0))
+            valid.append(ok)
+            sizes.append(size)
+
+        lanes = self._parse_lanes(path, data["map_features"], bad_track)
+        t = len(keep)
+        a = len(ids)
+        positions = np.stack(pos) if a else np.zeros((0, t, 2))
+        valid_arr = np.stack(valid) if a else np.zeros((0, t), bool)
+        if spec is not None and len(lanes):
+            lanes = crop_lanes(lanes, positions[valid_arr], lane_crop_radius(spec))
+        recording = Recording(
+            source_id=f"scenarionet/{path.stem}",
+            dt=self.dt,
+            positions=positions.astype(np.float64),
+            headings=(np.stack(yaw) if a else np.zeros((0, t))).astype(np.float64),
+            velocities=(np.stack(vel) if a else np.zeros((0, t, 2))).astype(np.float64),
+            valid=valid_arr,
+            sizes=(np.stack(sizes) if a else np.zeros((0, 2))).astype(np.float32),
+            types=np.asarray(types, np.int64),
+            agent_ids=ids,
+            lanes=lanes,
+        )
+        recording.validate()
+        return recording, self._targets(path, meta, recording, sdc, discards)
+
+    def _source_timing(self, path: Path, data: dict) -> tuple[float, int]:
+        meta = data["metadata"]
+        lengths = {
+            np.asarray(t["state"]["valid"]).shape[0]
+            for t in data["tracks"].values()
+            if isinstance(t, dict) and isinstance(t.get("state"), dict) and "valid" in t["state"]
+        }
+        n = int(data.get("length", meta.get("track_length", max(lengths) if lengths else 0)))
+        ts = meta.get("ts", meta.get("timestep"))
+        if ts is not None and np.asarray(ts).size >= 2:
+            ts = np.asarray(ts, np.float64)
+            d = np.diff(ts)
+            src_dt = float(np.median(d))
+            if not np.isfinite(d).all() or src_dt <= 0 or np.abs(d - src_dt).max() > 0.1 * src_dt:
+                raise BadFileError(f"{path}: metadata.ts is not a regular time grid (steps {d.min():.3f}..{d.max():.3f} s)")
+        elif "sample_rate" in meta:
+            src_dt = float(meta["sample_rate"])  # ScenarioNet stores the step in seconds (0.1 = 10 Hz)
+        else:
+            raise BadFileError(f"{path}: metadata has neither 'ts'/'timestep' nor 'sample_rate'; cannot tell the rate")
+        if not src_dt > 0:
+            raise BadFileError(f"{path}: source step {src_dt} s is not positive")
+        return src_dt, n
+
+    def _parse_track(self, path: Path, tid: str, track: Any, n: int, bad: BadPolicy):
+        """-> (AgentType, pos (n,2), yaw (n,), vel (n,2), valid (n,), size (2,)) or None (static / skipped)."""
+        where = f"{path}: tracks[{tid!r}]"
+        if not isinstance(track, dict) or "type" not in track or not isinstance(track.get("state"), dict):
+            bad(BadRecordError(f"{where}: expected a dict with 'type' and 'state'"), "malformed_track")
+            return None
+        kind = str(track["type"])
+        if kind not in SCENARIONET_TYPES:
+            bad(
+                BadRecordError(
+                    f"{where}.type = {kind!r} is not a known ScenarioNet object type {sorted(SCENARIONET_TYPES)}; "
+                    "map it in SCENARIONET_TYPES or set on_bad_track=skip"
+                ),
+                "unknown_type",
+            )
+            return None
+        a_type = SCENARIONET_TYPES[kind]
+        if a_type is None:
+            if not self.static_objects:
+                self.stats[f"static_object:{kind}"] += 1
+                return None
+            a_type = AgentType.OTHER
+        state = track["state"]
+        for key in ("position", "valid", "heading"):
+            if key not in state:
+                bad(BadRecordError(f"{where}.state has no {key!r} (keys {sorted(state)})"), "missing_key")
+                return None
+        try:
+            p = np.asarray(state["position"], np.float64)
+            ok = np.asarray(state["valid"]).astype(bool).reshape(-1)
+            h = np.asarray(state["heading"], np.float64).reshape(-1)
+            v = np.asarray(state["velocity"], np.float64) if "velocity" in state else None
+        except (TypeError, ValueError) as e:
+            bad(BadRecordError(f"{where}.state is not numeric ({e})"), "not_numeric")
+            return None
+        if p.ndim != 2 or p.shape[0] != n or p.shape[1] < 2 or ok.shape[0] != n or h.shape[0] != n:
+            bad(
+                BadRecordError(
+                    f"{where}.state shapes position {p.shape}, valid {ok.shape}, heading {h.shape} do not match the "
+                    f"scenario length {n}"
+                ),
+                "bad_shape",
+            )
+            return None
+        p = p[:, :2]
+        if v is None:
+            v = finite_difference_velocity(p[None], ok[None], np.arange(n, dtype=np.float64))[0]
+        elif v.shape[0] != n or v.ndim != 2 or v.shape[1] < 2:
+            bad(BadRecordError(f"{where}.state.velocity has shape {v.shape}, expected ({n}, 2)"), "bad_shape")
+            return None
+        v = v[:, :2]
+        for key, arr in (("position", p), ("heading", h), ("velocity", v)):
+            limit = self.max_abs_coordinate if key == "position" else 1e4  # |heading| or |v| beyond 1e4 is corrupt
+            problem = coordinate_problem(arr[ok], limit)
+            if problem:
+                step = first_bad_step(arr, ok, limit)
+                bad(BadRecordError(f"{where}.state.{key} is {problem} at step {step}"), problem)
+                return None
+        size = np.zeros(2, np.float32)
+        for j, key in enumerate(("length", "width")):
+            if key in state:
+                arr = np.asarray(state[key], np.float64).reshape(-1)
+                vals = arr[ok] if arr.shape[0] == n else arr
+                vals = vals[np.isfinite(vals)]
+                size[j] = float(np.median(vals)) if vals.size else 0.0
+        return a_type, p, h, v, ok, size
+
+    def _parse_lanes(self, path: Path, features: Any, bad: BadPolicy) -> LaneMap:
+        if not isinstance(features, dict):
+            raise BadFileError(f"{path}: map_features must be a dict, got {type(features).__name__}")
+        lines, attrs, ids = [], [], []
+        wanted = set(self.lane_types)
+        for fid, feat in features.items():
+            if not isinstance(feat, dict) or feat.get("type") not in wanted:
+                continue
+            where = f"{path}: map_features[{fid!r}]"
+            if "polyline" not in feat:
+                bad(BadRecordError(f"{where} (type {feat['type']}) has no 'polyline'"), "lane_without_polyline")
+                continue
+            try:
+                line = np.asarray(feat["polyline"], np.float64)
+            except (TypeError, ValueError) as e:
+                bad(BadRecordError(f"{where}.polyline is not numeric ({e})"), "lane_not_numeric")
+                continue
+            if line.ndim != 2 or line.shape[1] < 2:
+                bad(BadRecordError(f"{where}.polyline has shape {line.shape}, expected (N, 2|3)"), "lane_bad_shape")
+                continue
+            line = line[:, :2]
+            problem = coordinate_problem(line, self.max_abs_coordinate)
+            if problem:
+                bad(BadRecordError(f"{where}.polyline is {problem}"), f"lane_{problem}")
+                continue
+            if len(line) < 2:
+                self.stats["lane_with_one_point"] += 1
+                continue
+            speed = 0.0
+            if feat.get("speed_limit_kmh") is not None:
+                speed = float(feat["speed_limit_kmh"]) / 3.6
+            elif feat.get("speed_limit_mph") is not None:
+                speed = float(feat["speed_limit_mph"]) * 0.44704
+            # ScenarioNet keeps no intersection flag; Waymo/nuScenes conversions lose it -> 0.
+            lines.append(line)
+            attrs.append([0.0, speed if np.isfinite(speed) else 0.0, float(lane_turn_direction(line))])
+            ids.append(str(fid))
+        if not lines:
+            return LaneMap.empty()
+        return LaneMap(lines, np.asarray(attrs, np.float32), ids)
+
+    def _targets(self, path: Path, meta: dict, rec: Recording, sdc: str, discards: DiscardCounter) -> list[int]:
+        index = {aid: i for i, aid in enumerate(rec.agent_ids)}
+        mode = self.targets
+        listed: list[str] | None = None
+        if mode in ("auto", "tracks_to_predict"):
+            ttp = meta.get("tracks_to_predict") or {}
+            listed = [str(k) for k in (ttp.keys() if isinstance(ttp, dict) else ttp)]
+            if mode == "auto" and not listed:
+                listed = None  # fall back to vehicles
+        elif mode == "objects_of_interest":
+            listed = [str(k) for k in (meta.get("objects_of_interest") or [])]
+        if listed is not None:
+            out = []
+            for tid in listed:
+                if tid not in index:
+                    discards["target_track_missing"] += 1  # listed but skipped as bad/static or absent
+                    continue
+                if tid == sdc and not self.sdc_as_target:
+                    continue
+                out.append(index[tid])
+            return out
+        allowed = {int(AgentType.VEHICLE)} if mode in ("auto", "vehicles") else {
+            int(AgentType.VEHICLE), int(AgentType.PEDESTRIAN), int(AgentType.CYCLIST)}
+        return [i for i, aid in enumerate(rec.agent_ids)
+                if int(rec.types[i]) in allowed and (self.sdc_as_target or aid != sdc)]

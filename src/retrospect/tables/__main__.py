@@ -1,0 +1,69 @@
+"""``python -m retrospect.tables`` (``make reproduce-tables``): run the paper's experiments and tabulate them.
+
+Stage ``run`` launches each sweep as a Hydra multirun of ``retrospect.train`` into ``<out_dir>/<experiment>/``
+and, for ``ood``, ``retrospect.eval`` with agent dropout on every checkpoint of the ``from`` sweep. Stage
+``collect`` reads every ``metrics.json`` under ``out_dir`` and writes ``<out_dir>/tables.md`` and a per-step plot.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import subprocess
+import sys
+from pathlib import Path
+
+import hydra
+from omegaconf import DictConfig, OmegaConf
+
+from retrospect.config.schema import project_root, register_configs
+from retrospect.tables.collect import collect_tables
+
+log = logging.getLogger("retrospect.tables")
+register_configs()
+
+
+def run_sweep(name: str, overrides: list[str], extra: list[str], out_dir: Path) -> None:
+    cmd = [sys.executable, "-m", "retrospect.train", "-m", *overrides, *extra,
+           f"hydra.sweep.dir={out_dir / name}", "hydra.sweep.subdir=${hydra.job.override_dirname}",
+           "test_after_fit=false"]  # fmt: skip
+    log.info("sweep %s: %s", name, " ".join(cmd))
+    subprocess.run(cmd, check=True, cwd=project_root())
+
+
+def run_ood(source: str, agent_dropout: float, out_dir: Path) -> None:
+    for metrics in sorted((out_dir / source).glob("*/metrics.json")):
+        record = json.loads(metrics.read_text())
+        ckpt = record.get("checkpoint")
+        if not ckpt:
+            raise FileNotFoundError(f"{metrics} names no checkpoint; rerun the '{source}' sweep")
+        run_dir = out_dir / "ood" / metrics.parent.name
+        cmd = [sys.executable, "-m", "retrospect.eval", f"ckpt_path={ckpt}", f"eval.agent_dropout={agent_dropout}",
+               f"hydra.run.dir={run_dir}"]  # fmt: skip
+        log.info("ood: %s", " ".join(cmd))
+        subprocess.run(cmd, check=True, cwd=project_root())
+
+
+@hydra.main(version_base="1.3", config_path=str(Path(project_root()) / "conf"), config_name="tables")
+def main(cfg: DictConfig) -> None:
+    out_dir = Path(cfg.out_dir)
+    if cfg.stage not in ("run", "collect", "all"):
+        raise ValueError(f"stage must be run, collect or all, got {cfg.stage!r}")
+    extra = list(cfg.overrides)
+    if cfg.stage in ("run", "all"):
+        for name in cfg.experiments:
+            if name == "ood":
+                continue
+            if name not in cfg.sweeps:
+                raise KeyError(f"experiment {name!r} is not in tables.yaml's sweeps ({list(cfg.sweeps)})")
+            run_sweep(name, list(cfg.sweeps[name]), extra, out_dir)
+        if "ood" in cfg.experiments:
+            ood = OmegaConf.to_container(cfg.ood)
+            run_ood(ood["from"], ood["agent_dropout"], out_dir)
+    if cfg.stage in ("collect", "all"):
+        path = collect_tables(out_dir)
+        print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,102 @@
+"""Every option of every config group composes and instantiates; typos and wrong types fail at composition."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+from hydra.core.global_hydra import GlobalHydra
+from hydra.errors import ConfigCompositionException
+from hydra.utils import instantiate
+from omegaconf import OmegaConf
+from omegaconf.errors import ConfigKeyError, ValidationError
+
+from retrospect.config.schema import project_root, register_configs
+
+CONF = Path(project_root()) / "conf"
+register_configs()
+
+
+def options(group: str) -> list[str]:
+    return sorted(p.stem for p in (CONF / group).glob("*.yaml"))
+
+
+def compose_train(overrides: list[str], name: str = "train"):
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        return compose(config_name=name, overrides=overrides, return_hydra_config=False)
+
+
+def resolved(cfg, tmp_path):
+    OmegaConf.set_struct(cfg, False)
+    cfg.paths.output_dir = str(tmp_path)
+    return cfg
+
+
+@pytest.mark.parametrize("data", options("data"))
+def test_every_data_option_composes_and_instantiates(data, tmp_path):
+    from retrospect.train import build_datamodule
+
+    cfg = resolved(compose_train([f"data={data}"]), tmp_path)
+    dm = build_datamodule(cfg.data)
+    assert dm.spec.steps == cfg.data.steps and dm.name == cfg.data.name
+    assert isinstance(dm.source.fingerprint(), dict)
+
+
+@pytest.mark.parametrize("model", options("model"))
+def test_every_model_option_instantiates(model, tmp_path):
+    cfg = resolved(compose_train([f"model={model}"]), tmp_path)
+    net = instantiate(cfg.model)
+    assert net.num_modes == cfg.K and sum(p.numel() for p in net.parameters()) > 0
+
+
+@pytest.mark.parametrize("head", options("head"))
+def test_every_head_option_instantiates(head, tmp_path):
+    cfg = resolved(compose_train([f"head={head}", "B=3"]), tmp_path)
+    node = {k: v for k, v in OmegaConf.to_container(cfg.head, resolve=True).items() if k != "name"}
+    if node["_target_"] is None:
+        assert head == "none"
+    else:
+        assert instantiate(node) is not None
+
+
+@pytest.mark.parametrize("group", ["trainer", "logger", "callbacks"])
+def test_every_trainer_logger_callback_option_instantiates(group, tmp_path):
+    for opt in options(group):
+        cfg = resolved(compose_train([f"{group}={opt}"]), tmp_path)
+        node = cfg[group]
+        if group == "trainer":
+            assert instantiate(node, logger=False, enable_checkpointing=False).max_epochs is not None
+        else:
+            for v in node.values():
+                assert instantiate(v) is not None
+
+
+@pytest.mark.parametrize("group", ["experiment", "debug", "eval"])
+def test_every_experiment_debug_eval_option_composes(group, tmp_path):
+    for opt in options(group):
+        cfg = resolved(compose_train([f"{group}={opt}"]), tmp_path)
+        assert cfg.data.name and cfg.trainer is not None
+
+
+def test_eval_and_data_cli_configs_compose(tmp_path):
+    cfg = compose_train(["ckpt_path=/x.ckpt", "eval=ood"], name="eval")
+    assert cfg.eval.agent_dropout == 0.1
+    cfg = compose_train(["data=sumo_av"], name="data_cli")
+    assert cfg.data.name == "sumo_av"
+
+
+@pytest.mark.parametrize(
+    "override",
+    ["data.rolout_steps=3", "K=abc", "data.steps=seven", "B=1.5", "head.dimm=3", "optim.learning_rate=1", "seeds=1"],
+)
+def test_typos_and_wrong_types_fail_at_composition(override):
+    with pytest.raises((ConfigCompositionException, ConfigKeyError, ValidationError)):
+        compose_train([override])
+
+
+def test_top_level_b_and_k_flow_into_nodes(tmp_path):
+    cfg = resolved(compose_train(["B=2", "K=6", "head=ret_s", "data=sumo_av"]), tmp_path)
+    assert cfg.head.buffer_size == 2 and cfg.head.future_len == cfg.data.future == 30
+    assert cfg.model.num_modes == 6

@@ -1,0 +1,109 @@
+"""The closed-loop LightningModule: end-to-end training, leak-free rollout, resume parity, checkpoint loading."""
+
+from __future__ import annotations
+
+import lightning as L
+import pytest
+import torch
+from lightning.pytorch.callbacks import ModelCheckpoint
+
+from retrospect.data.datamodule import RolloutDataModule
+from retrospect.systems.closed_loop import ClosedLoopSystem
+from retrospect.train import build_system
+from synthetic import SyntheticSource
+from test_config import compose_train
+
+STEPS = 5
+
+
+def datamodule(tmp_path, **kw) -> RolloutDataModule:
+    args = dict(name="synthetic", dt=0.5, history=4, future=12, steps=STEPS, source=SyntheticSource(),
+                cache_dir=str(tmp_path / "cache"), batch_size=8, eval_batch_size=16, max_lanes=20)  # fmt: skip
+    args.update(kw)
+    return RolloutDataModule(**args)
+
+
+def system(head: str, model: str = "gru", **overrides) -> ClosedLoopSystem:
+    extra = [f"{k}={v}" for k, v in overrides.items()]
+    cfg = compose_train([f"model={model}", f"head={head}", "B=3", "data.history=4", "data.future=12",
+                         f"data.steps={STEPS}", "head.dim=32", *extra])  # fmt: skip
+    return build_system(cfg)
+
+
+def trainer(tmp_path, **kw) -> L.Trainer:
+    args = dict(max_epochs=1, limit_train_batches=3, limit_val_batches=2, logger=False, enable_checkpointing=False,
+                enable_progress_bar=False, enable_model_summary=False, accelerator="cpu", num_sanity_val_steps=0,
+                default_root_dir=str(tmp_path))  # fmt: skip
+    args.update(kw)
+    return L.Trainer(**args)
+
+
+@pytest.mark.parametrize("head", ["none", "ret_s", "ret_c"])
+def test_short_training_run_end_to_end(head, tmp_path):
+    L.seed_everything(0)
+    dm = datamodule(tmp_path)
+    sys_ = system(head)
+    before = {k: v.clone() for k, v in sys_.state_dict().items()}
+    trainer(tmp_path).fit(sys_, datamodule=dm)
+    res = sys_.results["val"]
+    assert set(res) == {"minADE", "minFDE", "MR"} and all(len(v) == STEPS for v in res.values())
+    assert all(torch.isfinite(torch.tensor(v)).all() for v in res.values())
+    assert 0 <= min(res["MR"]) and max(res["MR"]) <= 1
+    changed = [k for k, v in sys_.state_dict().items() if not torch.equal(v, before[k])]
+    assert any(k.startswith("predictor.") for k in changed)
+    if head != "none":
+        assert any(k.startswith("head.") for k in changed)
+
+
+def test_rollout_never_sees_unmeasured_ground_truth(tmp_path):
+    dm = datamodule(tmp_path)
+    dm.setup()
+    batch = next(iter(dm.val_dataloader()))
+    sys_ = system("ret_c").eval()
+    torch.nn.init.normal_(sys_.head.out.weight, std=0.1)  # a trained-looking head, so a leak would show
+    with torch.no_grad():
+        base = sys_(batch)
+        for step in range(STEPS):
+            tampered = batch.target_future.clone()
+            for q in range(step):
+                tampered[:, q, (step - q) * batch.stride :] += 50.0
+            tampered[:, step:] += 50.0
+            batch_t = type(batch)(**{**batch.__dict__, "target_future": tampered})
+            out = sys_(batch_t)
+            torch.testing.assert_close(out[:, : step + 1], base[:, : step + 1])
+            if step + 1 < STEPS:  # measured points do change later steps
+                assert not torch.allclose(out[:, step + 1 :], base[:, step + 1 :])
+
+
+def test_resume_reproduces_an_uninterrupted_run(tmp_path):
+    def run(dirname: str, epochs: int, ckpt: str | None = None) -> ClosedLoopSystem:
+        L.seed_everything(0)
+        sys_ = system("ret_s")
+        cb = ModelCheckpoint(dirpath=str(tmp_path / dirname), save_last=True)
+        trainer(tmp_path / dirname, max_epochs=epochs, limit_train_batches=4, enable_checkpointing=True,
+                callbacks=[cb]).fit(sys_, datamodule=datamodule(tmp_path), ckpt_path=ckpt)  # fmt: skip
+        return sys_
+
+    full = run("full", 3)
+    run("part", 2)
+    resumed = run("resumed", 3, ckpt=str(tmp_path / "part" / "last.ckpt"))
+    for (k, a), b in zip(full.state_dict().items(), resumed.state_dict().values()):
+        torch.testing.assert_close(a, b, rtol=0, atol=0, msg=f"{k} differs after resume")
+    assert full.results["val"] == resumed.results["val"]
+    # a checkpoint alone rebuilds the module
+    loaded = ClosedLoopSystem.load_from_checkpoint(str(tmp_path / "full" / "last.ckpt"))
+    assert loaded.head_name == "ret_s" and loaded.buffer_size == 3
+    for a, b in zip(full.state_dict().values(), loaded.state_dict().values()):
+        torch.testing.assert_close(a, b)
+
+
+def test_head_none_is_the_open_loop_model(tmp_path):
+    dm = datamodule(tmp_path)
+    dm.setup()
+    batch = next(iter(dm.val_dataloader()))
+    sys_ = system("none").eval()
+    with torch.no_grad():
+        pred, final, views = sys_.rollout(batch)
+    s, r = batch.num_scenarios, batch.num_steps
+    torch.testing.assert_close(final, pred.loc.view(s, r, *pred.loc.shape[1:]))
+    assert views == []
