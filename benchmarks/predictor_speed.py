@@ -37,7 +37,7 @@ class Preset:
     ref_infer_ms: float | None  # official LAformer, batch 1
 
     def model(self) -> Predictor:
-        common = dict(num_modes=self.modes, future_len=self.future, history_len=self.history_points - 1)
+        common = {"num_modes": self.modes, "future_len": self.future, "history_len": self.history_points - 1}
         if self.name == "nuscenes":
             return LAformer(**common, hidden_dim=64, fusion_layers=1, lane_loss_weight=0.9)
         if self.name == "argoverse":
@@ -111,7 +111,7 @@ def bench(p: Preset, batch: int, iters: int, warmup: int) -> dict:
 
     train = median_ms(train_step, iters, warmup) / batch
     inf = median_ms(infer, iters * 3, warmup)
-    return dict(name=p.name, params=count_parameters(model), train=train, infer=inf, p=p)
+    return {"name": p.name, "params": count_parameters(model), "train": train, "infer": inf, "p": p}
 
 
 def fmt(x: float | None) -> str:
@@ -134,7 +134,9 @@ def main() -> None:
         f"torch {torch.__version__}, {torch.get_num_threads()} threads on {os.cpu_count()} cores, batch {args.batch}, "
         f"median of {args.iters}; load average before/after: {load_before:.2f}/{load:.2f}"
     )
-    print(f"{'preset':10} {'params':>10} {'train ms/sample':>16} {'(official)':>10} {'infer ms b=1':>13} {'(official)':>10}")
+    print(
+        f"{'preset':10} {'params':>10} {'train ms/sample':>16} {'(official)':>10} {'infer ms b=1':>13} {'(official)':>10}"
+    )
     for r in rows:
         p = r["p"]
         print(

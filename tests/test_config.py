@@ -7,12 +7,13 @@ from pathlib import Path
 import pytest
 from hydra import compose, initialize_config_dir
 from hydra.core.global_hydra import GlobalHydra
-from hydra.errors import ConfigCompositionException
+from hydra.errors import ConfigCompositionException, InstantiationException
 from hydra.utils import instantiate
 from omegaconf import OmegaConf
 from omegaconf.errors import ConfigKeyError, ValidationError
 
 from retrospect.config.schema import project_root, register_configs
+from retrospect.errors import DataSourceError
 
 CONF = Path(project_root()) / "conf"
 register_configs()
@@ -39,7 +40,16 @@ def test_every_data_option_composes_and_instantiates(data, tmp_path):
     from retrospect.train import build_datamodule
 
     cfg = resolved(compose_train([f"data={data}"]), tmp_path)
-    dm = build_datamodule(cfg.data)
+    try:
+        dm = build_datamodule(cfg.data)
+    except InstantiationException as e:
+        # a data set that is not on this machine must say so by name, with the setting to change
+        cause = e.__cause__ or e
+        while isinstance(cause, InstantiationException) and cause.__cause__ is not None:
+            cause = cause.__cause__
+        assert isinstance(cause, DataSourceError), f"unnamed error for absent data: {e!r}"
+        assert "data.source." in str(cause), f"error does not say which setting to change: {cause}"
+        return
     assert dm.spec.steps == cfg.data.steps and dm.name == cfg.data.name
     assert isinstance(dm.source.fingerprint(), dict)
 

@@ -29,7 +29,9 @@ from retrospect.data.sources.interaction import (
     parse_speed,
 )
 
-SHARED = Path(os.environ.get("RETROSPECT_SHARED_DATA", Path(__file__).resolve().parents[1].parent / "shared" / "data"))
+SHARED = Path(
+    os.environ.get("RETROSPECT_SHARED_DATA", Path(__file__).resolve().parents[1].parent / "shared" / "data")
+)
 CONF = Path(__file__).resolve().parents[1] / "conf"
 SPEC = RolloutSpec(history=10, future=30, steps=7, stride=5)  # conf/data/interaction.yaml
 REAL_FILES = [
@@ -43,7 +45,9 @@ REAL_FILES = [
 def interaction() -> Path:
     p = SHARED / "interaction"
     if not (p / "recorded_trackfiles").is_dir() or not (p / "maps").is_dir():
-        pytest.skip(f"shared INTERACTION data {p} (recorded_trackfiles/, maps/) is absent; set RETROSPECT_SHARED_DATA")
+        pytest.skip(
+            f"shared INTERACTION data {p} (recorded_trackfiles/, maps/) is absent; set RETROSPECT_SHARED_DATA"
+        )
     return p
 
 
@@ -56,7 +60,9 @@ def real_source(interaction: Path) -> InteractionSource:
 
 
 # --------------------------------------------------------------------------------------------- real data
-def test_real_recordings_match_the_files_and_lanes_lie_under_traffic(real_source: InteractionSource, interaction: Path):
+def test_real_recordings_match_the_files_and_lanes_lie_under_traffic(
+    real_source: InteractionSource, interaction: Path
+):
     recs = {r.source_id: r for r in real_source.recordings("train")}
     assert len(recs) == 3
     ep0 = recs["interaction/DR_USA_Intersection_EP0/vehicle_tracks_000"]
@@ -65,7 +71,9 @@ def test_real_recordings_match_the_files_and_lanes_lie_under_traffic(real_source
     assert vehicles.sum() == 74 and (ep0.types == AgentType.PEDESTRIAN).sum() == 23
     assert ep0.valid[vehicles].sum() == 14118 and ep0.valid[~vehicles].sum() == 3958
     raw = pd.read_csv(interaction / "recorded_trackfiles" / REAL_FILES[0])
-    peds = pd.read_csv(interaction / "recorded_trackfiles" / "DR_USA_Intersection_EP0" / "pedestrian_tracks_000.csv.gz")
+    peds = pd.read_csv(
+        interaction / "recorded_trackfiles" / "DR_USA_Intersection_EP0" / "pedestrian_tracks_000.csv.gz"
+    )
     frames = pd.concat([raw.frame_id, peds.frame_id])
     assert ep0.dt == pytest.approx(0.1) and ep0.num_steps == frames.max() - frames.min() + 1
     row = raw.iloc[1234]
@@ -95,7 +103,9 @@ def test_real_recordings_match_the_files_and_lanes_lie_under_traffic(real_source
         dense = np.concatenate(dense)
         sample = pts[:: max(len(pts) // 2000, 1)]
         d = np.sqrt(((sample[:, None] - dense[None]) ** 2).sum(-1)).min(1)
-        assert np.median(d) < 2.5, f"{rec.source_id}: median distance of traffic to lanes {np.median(d):.1f} m"
+        assert np.median(d) < 2.5, (
+            f"{rec.source_id}: median distance of traffic to lanes {np.median(d):.1f} m"
+        )
 
 
 def test_real_rollouts_follow_the_spec(real_source: InteractionSource):
@@ -112,14 +122,18 @@ def test_real_rollouts_follow_the_spec(real_source: InteractionSource):
         assert s.step_segments.shape == (SPEC.steps, SPEC.max_lanes)
         assert len(s.segments) > 0 and np.isfinite(s.tracks).all()
     # Windows of one target start `hop` steps apart.
-    starts = [int(s.source_id.rsplit("@", 1)[1]) for s in samples if s.source_id.split("@")[0] == samples[0].source_id.split("@")[0]]
+    starts = [
+        int(s.source_id.rsplit("@", 1)[1])
+        for s in samples
+        if s.source_id.split("@")[0] == samples[0].source_id.split("@")[0]
+    ]
     assert np.all(np.diff(starts) == real_source.hop)
     batch = collate_rollouts(samples[:4], SPEC)
     assert batch.agent_history.shape[:2] == (4, SPEC.steps)
 
 
 def test_split_is_by_recording_deterministic_and_covers_locations(interaction: Path):
-    kw = dict(root=str(interaction / "recorded_trackfiles"), map_dir=str(interaction / "maps"))
+    kw = {"root": str(interaction / "recorded_trackfiles"), "map_dir": str(interaction / "maps")}
     a, b = InteractionSource(**kw), InteractionSource(**kw)
     train, val = a.split_recordings("train"), a.split_recordings("val")
     assert len(train) + len(val) == 63 and not set(train) & set(val)
@@ -130,7 +144,8 @@ def test_split_is_by_recording_deterministic_and_covers_locations(interaction: P
     other = InteractionSource(**kw, split_seed=1)
     assert set(other.split_recordings("val")) != set(val)
     official = InteractionSource(
-        **kw, val_list=str(interaction / "recorded_trackfiles" / "validation-set-list_INTERACTION-dataset_v1.txt")
+        **kw,
+        val_list=str(interaction / "recorded_trackfiles" / "validation-set-list_INTERACTION-dataset_v1.txt"),
     )
     oval = set(official.split_recordings("val"))
     assert {"DR_USA_Intersection_EP0/vehicle_tracks_005", "DR_USA_Roundabout_FT/vehicle_tracks_010"} <= oval
@@ -172,7 +187,9 @@ def _line_of(path: Path, track: int, frame: int) -> int:
 
 
 def _source(root: Path, **kw) -> InteractionSource:
-    return InteractionSource(root=str(root), map_dir=str(root / "maps"), require_map=False, val_fraction=0.0, **kw)
+    return InteractionSource(
+        root=str(root), map_dir=str(root / "maps"), require_map=False, val_fraction=0.0, **kw
+    )
 
 
 def test_generated_recording_rollouts_and_subsampling(tmp_path: Path):
@@ -198,7 +215,10 @@ def test_missing_column_names_the_column_and_file(tmp_path: Path):
         next(_source(tmp_path).recordings("train"))
     assert str(path) in str(e.value)
     d = DiscardCounter()
-    assert list(_source(tmp_path, on_bad_file="skip").recordings("train", d)) == [] and d["file_missing_column"] == 1
+    assert (
+        list(_source(tmp_path, on_bad_file="skip").recordings("train", d)) == []
+        and d["file_missing_column"] == 1
+    )
 
 
 def test_nan_row_names_the_line_and_skip_counts_it(tmp_path: Path):
@@ -249,7 +269,10 @@ def test_truncated_gzip_is_a_named_error_or_a_counted_skip(tmp_path: Path):
         next(_source(tmp_path).recordings("train"))
     assert str(path) in str(e.value)
     d = DiscardCounter()
-    assert list(_source(tmp_path, on_bad_file="skip").rollouts("train", SPEC, d, 0)) == [] and d["file_corrupt"] == 1
+    assert (
+        list(_source(tmp_path, on_bad_file="skip").rollouts("train", SPEC, d, 0)) == []
+        and d["file_corrupt"] == 1
+    )
     (tmp_path / "LOC_A" / path.name).write_bytes(gzip.compress(b"track_id,frame_id\n1,2,3,4\n5,6\n" * 3))
     with pytest.raises((CorruptFileError, MissingColumnError)):
         next(_source(tmp_path).recordings("train"))
@@ -258,7 +281,11 @@ def test_truncated_gzip_is_a_named_error_or_a_counted_skip(tmp_path: Path):
 def test_missing_map_names_the_expected_path(tmp_path: Path):
     _write(tmp_path / "LOC_A", _tracks())
     with pytest.raises(MissingMapError, match=str(tmp_path / "maps" / "LOC_A.osm")):
-        next(InteractionSource(root=str(tmp_path), map_dir=str(tmp_path / "maps"), val_fraction=0).recordings("train"))
+        next(
+            InteractionSource(root=str(tmp_path), map_dir=str(tmp_path / "maps"), val_fraction=0).recordings(
+                "train"
+            )
+        )
 
 
 def test_pedestrians_join_as_context_with_velocity_heading(tmp_path: Path):
@@ -281,7 +308,7 @@ def test_split_fraction_per_location_and_fingerprint(tmp_path: Path):
     for loc in ("LOC_A", "LOC_B"):
         for k in range(4):
             _write(tmp_path / loc, _tracks(n_frames=80, seed=k), f"vehicle_tracks_00{k}.csv.gz")
-    kw = dict(root=str(tmp_path), map_dir=str(tmp_path / "maps"), require_map=False)
+    kw = {"root": str(tmp_path), "map_dir": str(tmp_path / "maps"), "require_map": False}
     src = InteractionSource(**kw, val_fraction=0.25)
     val = src.split_recordings("val")
     assert sorted(n.split("/")[0] for n in val) == ["LOC_A", "LOC_B"]  # one recording of each location
@@ -298,17 +325,28 @@ def test_split_fraction_per_location_and_fingerprint(tmp_path: Path):
 # --------------------------------------------------------------------------------------------- Lanelet2 maps
 def _osm(path: Path) -> None:
     """A two-lanelet Lanelet2 map in lat/lon (x ~ lon * 111 km, y ~ lat * 110.6 km near the origin)."""
+
     def ll(x: float, y: float) -> str:
         return f'lat="{y / 110574.0:.11f}" lon="{x / 111320.0:.11f}"'
 
-    nodes = {1: (1000, 1003), 2: (1050, 1003), 3: (1000, 997), 4: (1050, 997), 5: (1100, 1003), 6: (1100, 997)}
+    nodes = {
+        1: (1000, 1003),
+        2: (1050, 1003),
+        3: (1000, 997),
+        4: (1050, 997),
+        5: (1100, 1003),
+        6: (1100, 997),
+    }
     body = "".join(f'  <node id="{i}" visible="true" version="1" {ll(*xy)} />\n' for i, xy in nodes.items())
     for wid, (a, b) in {10: (1, 2), 11: (3, 4), 12: (2, 5), 13: (4, 6)}.items():
         body += (f'  <way id="{wid}" visible="true" version="1"><nd ref="{a}" /><nd ref="{b}" />'
                  '<tag k="type" v="line_thin" /><tag k="subtype" v="solid" /></way>\n')  # fmt: skip
     body += ('  <relation id="50" visible="true" version="1"><tag k="sign_type" v="36kmh" />'
              '<tag k="subtype" v="speed_limit" /><tag k="type" v="regulatory_element" /></relation>\n')  # fmt: skip
-    for rid, (left, right, extra) in {20: (10, 11, ""), 21: (12, 13, '<tag k="turn_direction" v="left" />')}.items():
+    for rid, (left, right, extra) in {
+        20: (10, 11, ""),
+        21: (12, 13, '<tag k="turn_direction" v="left" />'),
+    }.items():
         body += (f'  <relation id="{rid}" visible="true" version="1"><member type="way" ref="{left}" role="left" />'
                  f'<member type="way" ref="{right}" role="right" /><member type="relation" ref="50" '
                  'role="regulatory_element" /><tag k="location" v="urban" /><tag k="one_way" v="yes" />'
@@ -327,7 +365,11 @@ def test_lanelet_map_reader_on_a_generated_map(tmp_path: Path):
     np.testing.assert_allclose(first[-1], [1050, 1000], rtol=2e-3)
     np.testing.assert_allclose(lanes.attributes[:, 1], 10.0, atol=1e-5)  # 36 km/h
     assert lanes.attributes[:, 2].tolist() == [0.0, 1.0] and lanes.attributes[:, 0].tolist() == [0.0, 0.0]
-    assert parse_speed("15mph") == pytest.approx(6.7056) and parse_speed("fast") == 0.0 and parse_speed(None) == 0.0
+    assert (
+        parse_speed("15mph") == pytest.approx(6.7056)
+        and parse_speed("fast") == 0.0
+        and parse_speed(None) == 0.0
+    )
     _write(tmp_path / "LOC_A", _tracks())
     src = InteractionSource(root=str(tmp_path), map_dir=str(tmp_path), val_fraction=0.0, files=["LOC_A/*"])
     rec = next(src.recordings("train"))
@@ -342,14 +384,28 @@ def test_hydra_config_composes_and_instantiates(interaction: Path):
 
     from retrospect.config.schema import register_configs
 
-    register_configs()  # the lead adds "interaction" to SOURCE_SCHEMAS; register here too so this test stands alone
+    register_configs()  # SOURCE_SCHEMAS has "interaction"; storing it again keeps the test independent of that
     ConfigStore.instance().store(
-        group="schema/source", name="interaction", node=importlib.import_module("retrospect.data.sources.interaction").CONFIG
+        group="schema/source",
+        name="interaction",
+        node=importlib.import_module("retrospect.data.sources.interaction").CONFIG,
     )
-    over = ["+data=interaction", "+paths=default", "+seed=0", f"paths.shared_data={SHARED}", "paths.cache_dir=/tmp/c"]
+    over = [
+        "+data=interaction",
+        "+paths=default",
+        "+seed=0",
+        f"paths.shared_data={SHARED}",
+        "paths.cache_dir=/tmp/c",
+    ]
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
         cfg = compose(config_name=None, overrides=over + [f"data.source.files=[{REAL_FILES[1]}]"])
-        assert (cfg.data.dt, cfg.data.history, cfg.data.future, cfg.data.steps, cfg.data.stride) == (0.1, 10, 30, 7, 5)
+        assert (cfg.data.dt, cfg.data.history, cfg.data.future, cfg.data.steps, cfg.data.stride) == (
+            0.1,
+            10,
+            30,
+            7,
+            5,
+        )
         src = instantiate(cfg.data.source)
         assert src.dt == 0.1 and src.split_recordings("train") == ["DR_USA_Roundabout_FT/vehicle_tracks_001"]
         with pytest.raises(Exception, match="on_bad_track"):

@@ -17,9 +17,23 @@ from retrospect.models.gru_predictor import CONFIG as GRU_CONFIG
 from retrospect.models.gru_predictor import GRUPredictor
 from retrospect.models.laformer import CONFIG as LAFORMER_CONFIG
 from retrospect.models.laformer import LAformer
-from retrospect.models.layers import MaskedMultiheadAttention, PredictorInputError, count_parameters
+from retrospect.models.layers import (
+    MaskedMultiheadAttention,
+    PredictorConfigError,
+    PredictorInputError,
+    count_parameters,
+)
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    """Tiny tensors: a second intra-op thread only adds synchronisation, and the CPU is shared."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
 
 
 def make_inputs(
@@ -54,8 +68,15 @@ def make_inputs(
 def tiny_laformer(preset: str = "nuscenes", f: int = 12, h: int = 4, k: int = 3) -> LAformer:
     layers, weight = (1, 0.9) if preset == "nuscenes" else (3, 10.0)
     return LAformer(
-        num_modes=k, future_len=f, history_len=h, hidden_dim=16, fusion_layers=layers, fusion_heads=4,
-        lane_heads=4, topk=2, lane_loss_weight=weight,
+        num_modes=k,
+        future_len=f,
+        history_len=h,
+        hidden_dim=16,
+        fusion_layers=layers,
+        fusion_heads=4,
+        lane_heads=4,
+        topk=2,
+        lane_loss_weight=weight,
     )
 
 
@@ -115,7 +136,13 @@ def test_eval_forward_is_deterministic(name: str) -> None:
 def test_forward_ignores_target_future(name: str) -> None:
     model = MODELS[name]().eval()
     x = make_inputs()
-    y = StepInputs(**{**x.__dict__, "target_future": x.target_future + 100.0, "target_future_valid": ~x.target_future_valid})
+    y = StepInputs(
+        **{
+            **x.__dict__,
+            "target_future": x.target_future + 100.0,
+            "target_future_valid": ~x.target_future_valid,
+        }
+    )
     with torch.no_grad():
         a, b = model(x), model(y)
     assert torch.equal(a.loc, b.loc) and torch.equal(a.logits, b.logits)
@@ -130,7 +157,10 @@ def test_no_lanes_is_finite(name: str, num_lanes: int) -> None:
     x = make_inputs()
     n = x.lanes.shape[0]
     x = with_lanes(
-        x, torch.zeros(n, num_lanes, 5, 2), torch.zeros(n, num_lanes, 3), torch.zeros(n, num_lanes, dtype=torch.bool)
+        x,
+        torch.zeros(n, num_lanes, 5, 2),
+        torch.zeros(n, num_lanes, 3),
+        torch.zeros(n, num_lanes, dtype=torch.bool),
     )
     p = model(x)
     assert_finite_prediction(p, 3, 3, 12)
@@ -148,7 +178,7 @@ def test_padding_does_not_change_prediction(name: str) -> None:
     prediction unchanged."""
     model = MODELS[name]().eval()
     x = make_inputs()
-    n, a, h, _ = x.agent_history.shape
+    n, _a, h, _ = x.agent_history.shape
     g = torch.Generator().manual_seed(1)
     padded = StepInputs(
         agent_history=torch.cat([x.agent_history, torch.randn(n, 1, h, 6, generator=g) * 50], 1),
@@ -177,7 +207,7 @@ def test_overfits_one_tiny_batch(name: str) -> None:
     x = make_inputs(n=2)
     opt = torch.optim.Adam(model.parameters(), lr=3e-3)
     history = []
-    for _ in range(40):
+    for _ in range(30):
         opt.zero_grad()
         loss = model.loss(model(x), x)["total"]
         loss.backward()
@@ -188,8 +218,16 @@ def test_overfits_one_tiny_batch(name: str) -> None:
 
 
 def test_refinement_and_latent_can_be_switched_off() -> None:
-    model = LAformer(num_modes=2, future_len=6, history_len=4, hidden_dim=16, fusion_heads=4, lane_heads=4,
-                     latent_dim=0, refine=False)
+    model = LAformer(
+        num_modes=2,
+        future_len=6,
+        history_len=4,
+        hidden_dim=16,
+        fusion_heads=4,
+        lane_heads=4,
+        latent_dim=0,
+        refine=False,
+    )
     x = make_inputs(f=6)
     p = model(x)
     assert torch.equal(p.loc, p.aux["stage1_loc"])
@@ -199,6 +237,11 @@ def test_refinement_and_latent_can_be_switched_off() -> None:
 def test_wrong_history_length_is_a_named_error() -> None:
     with pytest.raises(PredictorInputError, match="history_len=4"):
         tiny_laformer()(make_inputs(h=7))
+
+
+def test_heads_not_dividing_hidden_is_a_named_error() -> None:
+    with pytest.raises(PredictorConfigError, match="model.hidden_dim"):
+        LAformer(num_modes=2, future_len=6, history_len=4, hidden_dim=20, fusion_heads=8, lane_heads=4)
 
 
 def test_fully_masked_attention_row_is_zero_and_finite() -> None:
@@ -211,6 +254,16 @@ def test_fully_masked_attention_row_is_zero_and_finite() -> None:
     k2 = k.clone()
     k2[0, 1] += 100.0
     assert torch.allclose(att(q, k2, valid)[0], out[0], atol=1e-6)
+
+
+def test_single_key_shortcut_equals_general_attention() -> None:
+    att = MaskedMultiheadAttention(8, 2)
+    q, k = torch.randn(3, 5, 8), torch.randn(3, 1, 8)
+    valid = torch.tensor([[True], [False], [True]])
+    fast = att(q, k, valid)
+    att.dropout = 1e-12  # forces the general path (training with attention dropout), numerically no dropout
+    slow = att.train()(q, k, valid)
+    assert torch.allclose(fast, slow, atol=1e-6) and (fast[1] == 0).all()
 
 
 # -- loss pieces -------------------------------------------------------------------------------------------------
@@ -226,7 +279,9 @@ def test_laplace_nll_matches_torch_distribution() -> None:
 
 def test_soft_target_ce_matches_functional_cross_entropy() -> None:
     logits, target = torch.randn(4, 6), torch.softmax(torch.randn(4, 6), -1)
-    assert torch.allclose(L.soft_target_cross_entropy(logits, target), F.cross_entropy(logits, target, reduction="none"))
+    assert torch.allclose(
+        L.soft_target_cross_entropy(logits, target), F.cross_entropy(logits, target, reduction="none")
+    )
 
 
 def test_best_mode_and_soft_targets_respect_validity() -> None:
@@ -246,9 +301,9 @@ def test_nearest_lane_labels_use_distance_to_the_polyline() -> None:
     # lane 0: y = 0 from x = 0 to 10 (points 5 m apart: a point at x = 5 lies between points, on the polyline);
     # lane 1: y = 3; lane 2 (invalid): y = 0.1, nearer but padding.
     xs = torch.tensor([0.0, 10.0])
-    lanes = torch.stack(
-        [torch.stack([xs, torch.full_like(xs, y)], -1) for y in (0.0, 3.0, 0.1)]
-    )[None]  # (1, 3, 2, 2)
+    lanes = torch.stack([torch.stack([xs, torch.full_like(xs, y)], -1) for y in (0.0, 3.0, 0.1)])[
+        None
+    ]  # (1, 3, 2, 2)
     valid = torch.tensor([[True, True, False]])
     target = torch.tensor([[[5.0, 0.4], [5.0, 2.0], [5.0, 10.0]]])
     labels, has_lane = L.nearest_lane_labels(target, lanes, valid)
@@ -281,8 +336,10 @@ def model_cfg():
     cs = ConfigStore.instance()
     cs.store(group="schema/model", name="laformer", node=LAFORMER_CONFIG)
     cs.store(group="schema/model", name="gru", node=GRU_CONFIG)
-    cs.store(name="_test_models_spine", node={"defaults": [{"model": "gru"}, "_self_"], "K": 5,
-                                                "data": {"future": 12, "history": 4}})
+    cs.store(
+        name="_test_models_spine",
+        node={"defaults": [{"model": "gru"}, "_self_"], "K": 5, "data": {"future": 12, "history": 4}},
+    )
 
     def get(name: str, *overrides: str):
         with initialize_config_dir(version_base="1.3", config_dir=str(CONF)):

@@ -170,6 +170,11 @@ class TablesConfig:
 #: Modules whose ``CONFIG`` dataclass is the schema of one source, stored as ``schema/source/<name>``.
 SOURCE_SCHEMAS = {
     "sumo": "retrospect.data.sources.sumo.source",
+    "interaction": "retrospect.data.sources.interaction",
+    "argoverse1": "retrospect.data.sources.argoverse1",
+    "argoverse2": "retrospect.data.sources.argoverse2",
+    "nuscenes": "retrospect.data.sources.nuscenes",
+    "scenarionet": "retrospect.data.sources.scenarionet",
 }
 
 #: Modules whose ``CONFIG`` dataclass is the schema of one predictor, stored as ``schema/model/<name>``.

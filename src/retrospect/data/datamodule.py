@@ -21,9 +21,13 @@ from retrospect.data.batch import collate_rollouts
 from retrospect.data.rollout import DiscardCounter, RolloutSpec
 from retrospect.data.store import FORMAT_VERSION, RolloutStore, write_store
 from retrospect.data.transforms import AgentDropout
-from retrospect.errors import CacheError, NoScenariosError
+from retrospect.errors import CacheError, DataSourceError, NoScenariosError
 
 log = logging.getLogger(__name__)
+
+
+def _jsonable(value: Any) -> Any:
+    return json.loads(json.dumps(value, default=str))
 
 
 class EpochShuffleSampler(Sampler[int]):
@@ -93,6 +97,11 @@ class RolloutDataModule(L.LightningDataModule):
         )  # fmt: skip
         self.source_cfg = OmegaConf.to_container(source, resolve=True) if isinstance(source, DictConfig) else source
         self.source = instantiate(self.source_cfg) if isinstance(self.source_cfg, dict) else self.source_cfg
+        source_dt = getattr(self.source, "dt", None)
+        if source_dt is not None and abs(float(source_dt) - float(dt)) > 1e-9:
+            raise DataSourceError(
+                f"data.source.dt={source_dt} differs from data.dt={dt}; set data.source.dt: ${{..dt}} in the data config"
+            )
         self.cache_dir = Path(cache_dir)
         self.batch_size, self.eval_batch_size, self.num_workers = batch_size, eval_batch_size, num_workers
         self.seed = seed
@@ -126,6 +135,8 @@ class RolloutDataModule(L.LightningDataModule):
                 samples,
                 lambda: {
                     "discards": dict(discards),
+                    # what a source counts that is not a drop (resampled files, map-free scenes, ...)
+                    "source_stats": _jsonable(getattr(self.source, "stats", {})),
                     "spec": dataclasses.asdict(self.spec),
                     "split": split,
                     "build_seconds": time.perf_counter() - start,
@@ -198,6 +209,7 @@ class RolloutDataModule(L.LightningDataModule):
             out[split] = {
                 "samples": len(store),
                 "discarded": store.discards,
+                "source_stats": store.manifest.get("source_stats", {}),
                 "agents_per_sample_mean": float(np.diff(offsets).mean()),
                 "lanes_per_step_mean": float(lanes.mean()),
                 "build_seconds": store.manifest.get("build_seconds"),

@@ -14,7 +14,9 @@ import torch.nn.functional as F
 MASKED_SCORE = -1e9
 
 
-def laplace_nll(loc: torch.Tensor, scale: torch.Tensor, target: torch.Tensor, eps: float = 1e-6) -> torch.Tensor:
+def laplace_nll(
+    loc: torch.Tensor, scale: torch.Tensor, target: torch.Tensor, eps: float = 1e-6
+) -> torch.Tensor:
     """Element-wise Laplace negative log-likelihood ``log(2b) + |y - mu| / b``; any matching shapes (..., 2).
 
     The scale is floored at ``eps`` for the value only (straight-through), as the official code does by clamping
@@ -65,7 +67,11 @@ def best_mode_laplace_nll(
 
 
 def offset_l2(
-    delta: torch.Tensor, stage1_loc: torch.Tensor, target: torch.Tensor, valid: torch.Tensor, mode: torch.Tensor
+    delta: torch.Tensor,
+    stage1_loc: torch.Tensor,
+    target: torch.Tensor,
+    valid: torch.Tensor,
+    mode: torch.Tensor,
 ) -> torch.Tensor:
     """Stage-2 offset error ``||delta - (gt - stage1)||`` of mode ``mode``, averaged over valid steps -> (N,).
 

@@ -55,9 +55,16 @@ class GRUPredictor(Predictor):
     ) -> None:
         super().__init__()
         h = hidden_dim
-        self.num_modes, self.future_len, self.history_len, self.hidden_dim = num_modes, future_len, history_len, h
+        self.num_modes, self.future_len, self.history_len, self.hidden_dim = (
+            num_modes,
+            future_len,
+            history_len,
+            h,
+        )
         self.use_neighbours = use_neighbours
-        self.target_encoder = PolylineGRUEncoder(AGENT_POINT_DIM, h, num_layers=encoder_layers, second_mlp=False)
+        self.target_encoder = PolylineGRUEncoder(
+            AGENT_POINT_DIM, h, num_layers=encoder_layers, second_mlp=False
+        )
         self.neighbour_encoder = MLP(AGENT_POINT_DIM + 1, h) if use_neighbours else None
         self.fuse = MLP(2 * h if use_neighbours else h, h)
         self.mode_proj = nn.Sequential(nn.Linear(h, num_modes * h), nn.LayerNorm(num_modes * h), nn.ReLU())
@@ -93,7 +100,7 @@ class GRUPredictor(Predictor):
         modes = self.mode_proj(enc).view(n, k, h)
         logits = self.pi(torch.cat([enc[:, None].expand(n, k, h), modes], dim=-1)).squeeze(-1)
         _, loc, scale = self.decoder(modes, enc)
-        return Prediction(loc=loc, scale=scale, logits=logits, aux=dict(embedding=enc))
+        return Prediction(loc=loc, scale=scale, logits=logits, aux={"embedding": enc})
 
     def loss(self, prediction: Prediction, inputs: StepInputs) -> dict[str, torch.Tensor]:
         """``reg`` best-mode Laplace NLL and ``cls`` soft-target CE, means over samples with a valid future step."""

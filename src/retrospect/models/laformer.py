@@ -65,8 +65,8 @@ class LAformerConfig:
     lane_heads: int = 32  # dense-lane cross-attentions (official nhead=32)
     topk: int = 2  # lanes kept per future step
     latent_dim: int = 2  # official z_size; sampled in training only, zero at eval; 0 removes it
-    dropout: float = 0.1  # nn.TransformerDecoderLayer's default, which the official code keeps (sublayer outputs)
-    attention_dropout: float = 0.0  # official: 0.1 on attention weights too; 0 keeps the fused kernel (CPU speed)
+    dropout: float = 0.1  # nn.TransformerDecoderLayer's default, kept by the official code
+    attention_dropout: float = 0.0  # official 0.1 (same layers); 0 keeps the fused CPU kernel
     refine: bool = True  # second stage (official ``stage_two``)
     lane_loss_weight: float = 0.9  # 0.9 nuScenes, 10 Argoverse
     offset_loss_weight: float = 5.0
@@ -88,7 +88,11 @@ class TrajectoryRefinement(nn.Module):
         self.delta = mlp_head(4 * hidden, hidden, 2, depth=3)
 
     def forward(
-        self, stage1_states: torch.Tensor, stage1_loc: torch.Tensor, past: torch.Tensor, mode_embed: torch.Tensor,
+        self,
+        stage1_states: torch.Tensor,
+        stage1_loc: torch.Tensor,
+        past: torch.Tensor,
+        mode_embed: torch.Tensor,
         local: torch.Tensor,
     ) -> torch.Tensor:
         """stage1_states (N, K, F, H), stage1_loc (N, K, F, 2), past (N, T, 2), mode_embed (N, K, H),
@@ -100,7 +104,12 @@ class TrajectoryRefinement(nn.Module):
         out, _ = self.gru(e.reshape(n * k, -1, h))
         out = out[:, -f:].reshape(n, k, f, h)
         ctx = torch.cat(
-            [stage1_states, out, mode_embed[:, :, None].expand(n, k, f, h), local[:, None, None].expand(n, k, f, h)],
+            [
+                stage1_states,
+                out,
+                mode_embed[:, :, None].expand(n, k, f, h),
+                local[:, None, None].expand(n, k, f, h),
+            ],
             dim=-1,
         )
         return self.delta(ctx)
@@ -152,10 +161,14 @@ class LAformer(Predictor):
         self.topk_proj = MLP(h + 1, h)
         self.topk_aggregation = MaskedTransformerDecoder(h, lane_heads, h, 1, dropout, ad)
 
-        self.mode_proj = nn.Sequential(nn.Linear(2 * h, num_modes * h), nn.LayerNorm(num_modes * h), nn.ReLU())
+        self.mode_proj = nn.Sequential(
+            nn.Linear(2 * h, num_modes * h), nn.LayerNorm(num_modes * h), nn.ReLU()
+        )
         self.pi = mlp_head(2 * h, h, 1, depth=3)
         self.latent = (
-            nn.Sequential(nn.Linear(h + latent_dim, h), nn.LayerNorm(h), nn.ReLU()) if latent_dim > 0 else None
+            nn.Sequential(nn.Linear(h + latent_dim, h), nn.LayerNorm(h), nn.ReLU())
+            if latent_dim > 0
+            else None
         )
         self.decoder = ModeGRUDecoder(h, future_len)
         self.refinement = TrajectoryRefinement(h, future_len) if refine else None
@@ -165,7 +178,9 @@ class LAformer(Predictor):
     def encode(self, inputs: StepInputs) -> dict[str, torch.Tensor]:
         """Scene encoding: local (N, H) target after fusion, global (N, H) target after the global graph,
         lane_states (N, L', H), lane_valid (N, L'), lanes (N, L', P, 2)."""
-        lanes, lane_attr, lane_valid = ensure_lane_slot(inputs.lanes, inputs.lane_attributes, inputs.lane_valid)
+        lanes, lane_attr, lane_valid = ensure_lane_slot(
+            inputs.lanes, inputs.lane_attributes, inputs.lane_valid
+        )
         agent_valid = inputs.agent_mask
         agents = self.agent_encoder(agent_point_features(inputs))  # (N, A, H)
         lane_states = self.lane_encoder(lane_vector_features(lanes, lane_attr))  # (N, L', H)
@@ -174,7 +189,13 @@ class LAformer(Predictor):
         tokens = torch.cat([agents, lane_states], dim=1)
         token_valid = torch.cat([agent_valid, lane_valid], dim=1)
         glob = self.global_graph(tokens, token_valid)
-        return dict(local=agents[:, 0], global_=glob[:, 0], lane_states=lane_states, lane_valid=lane_valid, lanes=lanes)
+        return {
+            "local": agents[:, 0],
+            "global_": glob[:, 0],
+            "lane_states": lane_states,
+            "lane_valid": lane_valid,
+            "lanes": lanes,
+        }
 
     def dense_lane_aware(
         self, local: torch.Tensor, glob: torch.Tensor, lane_states: torch.Tensor, lane_valid: torch.Tensor
@@ -182,8 +203,11 @@ class LAformer(Predictor):
         """Per-step lane scores and the top-k aggregation: -> lane_log_probs (N, F, L'), embedding (N, 2H)."""
         n, l, h = lane_states.shape
         f = self.future_len
-        attended = lane_states + self.lane_attention(lane_states, lane_valid, local[:, None], local.new_ones(n, 1, dtype=torch.bool))
-        scores = self.lane_scorer(torch.cat([glob[:, None].expand(n, l, h), lane_states, attended], dim=-1))  # (N, L', F)
+        one = local.new_ones(n, 1, dtype=torch.bool)
+        attended = lane_states + self.lane_attention(lane_states, lane_valid, local[:, None], one)
+        scores = self.lane_scorer(
+            torch.cat([glob[:, None].expand(n, l, h), lane_states, attended], dim=-1)
+        )  # (N, L', F)
         scores = scores.transpose(1, 2).masked_fill(~lane_valid[:, None], L.MASKED_SCORE)
         log_probs = scores.log_softmax(-1)  # (N, F, L'); uniform over padding when a sample has no lane
         k = min(self.topk, l)
@@ -193,7 +217,7 @@ class LAformer(Predictor):
         # Picks beyond a sample's lane count are zero (as the official code) and masked out of the attention.
         w = pick_valid[..., None].to(picked.dtype)
         tok = self.topk_proj(torch.cat([picked * w, top_scores.reshape(n, f * k, 1) * w], dim=-1))
-        agg = glob + self.topk_aggregation(glob[:, None], glob.new_ones(n, 1, dtype=torch.bool), tok, pick_valid)[:, 0]
+        agg = glob + self.topk_aggregation(glob[:, None], one, tok, pick_valid)[:, 0]
         return log_probs, torch.cat([glob, agg], dim=-1)
 
     # -- forward -------------------------------------------------------------------------------------------------
@@ -201,15 +225,17 @@ class LAformer(Predictor):
         check_inputs(inputs, self.history_len, "LAformer.forward")
         enc = self.encode(inputs)
         local = enc["local"]
-        log_probs, embedding = self.dense_lane_aware(local, enc["global_"], enc["lane_states"], enc["lane_valid"])
+        log_probs, embedding = self.dense_lane_aware(
+            local, enc["global_"], enc["lane_states"], enc["lane_valid"]
+        )
         n, h, k = local.shape[0], self.hidden_dim, self.num_modes
         modes = self.mode_proj(embedding).view(n, k, h)
         logits = self.pi(torch.cat([local[:, None].expand(n, k, h), modes], dim=-1)).squeeze(-1)  # (N, K)
         if self.latent is not None:
             # Official: z ~ N(0, I) on every forward. Here only in training; zero (the mean) at eval, deterministic.
-            z = torch.randn(n, k, self.latent_dim, device=modes.device, dtype=modes.dtype) if self.training else (
-                modes.new_zeros(n, k, self.latent_dim)
-            )
+            z = modes.new_zeros(n, k, self.latent_dim)
+            if self.training:
+                z.normal_()
             modes = self.latent(torch.cat([modes, z], dim=-1))
         states, loc1, scale = self.decoder(modes, local)
         loc = loc1
@@ -220,10 +246,13 @@ class LAformer(Predictor):
             loc=loc,
             scale=scale,
             logits=logits,
-            aux=dict(
-                stage1_loc=loc1, lane_log_probs=log_probs, lane_valid=enc["lane_valid"], lanes=enc["lanes"],
-                embedding=embedding,
-            ),
+            aux={
+                "stage1_loc": loc1,
+                "lane_log_probs": log_probs,
+                "lane_valid": enc["lane_valid"],
+                "lanes": enc["lanes"],
+                "embedding": embedding,
+            },
         )
 
     # -- loss ----------------------------------------------------------------------------------------------------

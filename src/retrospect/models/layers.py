@@ -33,9 +33,13 @@ class PredictorInputError(RetrospectError, ValueError):
     """The StepInputs given to a predictor do not match its configuration (history length, feature sizes)."""
 
 
+class PredictorConfigError(RetrospectError, ValueError):
+    """A predictor's hyperparameters are inconsistent (e.g. a hidden size not divisible by the head count)."""
+
+
 def check_inputs(inputs: StepInputs, history_len: int, where: str) -> None:
     """Raise ``PredictorInputError`` when the inputs' layout disagrees with the model (no device sync)."""
-    n, a, h, c = inputs.agent_history.shape
+    n, _a, h, c = inputs.agent_history.shape
     if h != history_len + 1:
         raise PredictorInputError(
             f"{where}: agent_history has {h} points per agent, the model was built for history_len={history_len} "
@@ -46,7 +50,9 @@ def check_inputs(inputs: StepInputs, history_len: int, where: str) -> None:
             f"{where}: agent_history has {c} features per point, expected {len(AGENT_FEATURES)} {AGENT_FEATURES}."
         )
     if inputs.lanes.dim() != 4 or inputs.lanes.shape[0] != n or inputs.lanes.shape[-1] != 2:
-        raise PredictorInputError(f"{where}: lanes must be (N={n}, L, P, 2), got {tuple(inputs.lanes.shape)}.")
+        raise PredictorInputError(
+            f"{where}: lanes must be (N={n}, L, P, 2), got {tuple(inputs.lanes.shape)}."
+        )
     if inputs.lane_attributes.shape[-1] != len(LANE_ATTRIBUTES):
         raise PredictorInputError(
             f"{where}: lane_attributes has {inputs.lane_attributes.shape[-1]} columns, expected "
@@ -92,7 +98,11 @@ def lane_vector_features(lanes: torch.Tensor, lane_attributes: torch.Tensor) -> 
     d = end - start
     unit = d / torch.linalg.vector_norm(d, dim=-1, keepdim=True).clamp_min(1e-6)
     n_vec = start.shape[2]
-    pos = torch.linspace(0.0, 1.0, n_vec, device=lanes.device, dtype=lanes.dtype) if n_vec > 1 else lanes.new_zeros(1)
+    pos = (
+        torch.linspace(0.0, 1.0, n_vec, device=lanes.device, dtype=lanes.dtype)
+        if n_vec > 1
+        else lanes.new_zeros(1)
+    )
     pos = pos.view(1, 1, n_vec, 1).expand(*start.shape[:2], n_vec, 1)
     attr = lane_attributes * lane_attributes.new_tensor([1.0, SPEED_LIMIT_SCALE, 1.0])
     attr = attr[:, :, None].expand(-1, -1, n_vec, -1)
@@ -141,7 +151,9 @@ class PolylineGRUEncoder(nn.Module):
     (LAformer lanes, ``point_level-4-3``); ``second_mlp=False`` leaves it out.
     """
 
-    def __init__(self, in_dim: int, hidden: int, num_layers: int = 2, second_mlp: bool = True, residual: bool = True):
+    def __init__(
+        self, in_dim: int, hidden: int, num_layers: int = 2, second_mlp: bool = True, residual: bool = True
+    ) -> None:
         super().__init__()
         self.inp = MLP(in_dim, hidden)
         self.again = MLP(hidden, hidden) if second_mlp else None
@@ -173,7 +185,10 @@ class MaskedMultiheadAttention(nn.Module):
     def __init__(self, dim: int, heads: int, dropout: float = 0.0) -> None:
         super().__init__()
         if dim % heads:
-            raise ValueError(f"MaskedMultiheadAttention: dim {dim} is not divisible by heads {heads}")
+            raise PredictorConfigError(
+                f"MaskedMultiheadAttention: hidden size {dim} is not divisible by {heads} heads; choose "
+                "model.hidden_dim as a multiple of model.fusion_heads and model.lane_heads."
+            )
         self.heads, self.dropout = heads, dropout
         self.q = nn.Linear(dim, dim)
         self.kv = nn.Linear(dim, 2 * dim)
@@ -183,6 +198,10 @@ class MaskedMultiheadAttention(nn.Module):
         """query (B, T, D), key (B, S, D), key_valid (B, S) -> (B, T, D)."""
         b, t, d = query.shape
         s = key.shape[1]
+        if s == 1 and not (self.training and self.dropout > 0):
+            # One key: its softmax weight is exactly 1, so attention is out(v(key)) for every query (skips q, SDPA).
+            v = F.linear(key, self.kv.weight[d:], self.kv.bias[d:])
+            return (self.out(v) * key_valid.to(v.dtype)[..., None]).expand(b, t, d)
         q = self.q(query).view(b, t, self.heads, -1).transpose(1, 2)
         k, v = self.kv(key).view(b, s, 2, self.heads, -1).permute(2, 0, 3, 1, 4)
         o = F.scaled_dot_product_attention(
@@ -200,11 +219,15 @@ class MaskedTransformerDecoderLayer(nn.Module):
     kernel, 2-4x slower on CPU for LAformer's 32-head lane attention.
     """
 
-    def __init__(self, dim: int, heads: int, ff_dim: int, dropout: float, attention_dropout: float = 0.0) -> None:
+    def __init__(
+        self, dim: int, heads: int, ff_dim: int, dropout: float, attention_dropout: float = 0.0
+    ) -> None:
         super().__init__()
         self.self_attn = MaskedMultiheadAttention(dim, heads, attention_dropout)
         self.cross_attn = MaskedMultiheadAttention(dim, heads, attention_dropout)
-        self.ff = nn.Sequential(nn.Linear(dim, ff_dim), nn.ReLU(inplace=True), nn.Dropout(dropout), nn.Linear(ff_dim, dim))
+        self.ff = nn.Sequential(
+            nn.Linear(dim, ff_dim), nn.ReLU(inplace=True), nn.Dropout(dropout), nn.Linear(ff_dim, dim)
+        )
         self.norm1, self.norm2, self.norm3 = nn.LayerNorm(dim), nn.LayerNorm(dim), nn.LayerNorm(dim)
         self.drop = nn.Dropout(dropout)
 
@@ -220,11 +243,20 @@ class MaskedTransformerDecoder(nn.Module):
     """A stack of ``MaskedTransformerDecoderLayer`` (x (B, T, D) attends to itself, then to memory (B, S, D))."""
 
     def __init__(
-        self, dim: int, heads: int, ff_dim: int, num_layers: int, dropout: float, attention_dropout: float = 0.0
+        self,
+        dim: int,
+        heads: int,
+        ff_dim: int,
+        num_layers: int,
+        dropout: float,
+        attention_dropout: float = 0.0,
     ) -> None:
         super().__init__()
         self.layers = nn.ModuleList(
-            [MaskedTransformerDecoderLayer(dim, heads, ff_dim, dropout, attention_dropout) for _ in range(num_layers)]
+            [
+                MaskedTransformerDecoderLayer(dim, heads, ff_dim, dropout, attention_dropout)
+                for _ in range(num_layers)
+            ]
         )
 
     def forward(
@@ -275,7 +307,9 @@ class ModeGRUDecoder(nn.Module):
         self.loc = mlp_head(hidden, hidden, 2)
         self.scale = mlp_head(hidden, hidden, 2)
 
-    def forward(self, mode_embed: torch.Tensor, init: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def forward(
+        self, mode_embed: torch.Tensor, init: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """mode_embed (N, K, H), init (N, H) -> states (N, K, F, H), loc (N, K, F, 2), scale (N, K, F, 2)."""
         n, k, h = mode_embed.shape
         seq = mode_embed.reshape(n * k, 1, h).expand(n * k, self.future_len, h)
@@ -297,4 +331,3 @@ def init_weights(module: nn.Module) -> None:
         nn.init.xavier_uniform_(module.weight)
         if module.bias is not None:
             nn.init.zeros_(module.bias)
-

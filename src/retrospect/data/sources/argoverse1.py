@@ -19,10 +19,10 @@ import hashlib
 import logging
 import zlib
 from collections import Counter
+from collections.abc import Iterator
 from dataclasses import dataclass
 from enum import Enum
 from pathlib import Path
-from typing import Iterator, Optional
 
 import numpy as np
 import pandas as pd
@@ -74,11 +74,15 @@ class Argoverse1SourceConfig:
 
     _target_: str = "retrospect.data.sources.argoverse1.Argoverse1Source"
     root: str = MISSING
-    split_dirs: Optional[dict[str, str]] = None  # e.g. {train: train/data, val: val/data}; None: val_fraction of root
+    split_dirs: dict[str, str] | None = (
+        None  # e.g. {train: train/data, val: val/data}; None: val_fraction of root
+    )
     val_fraction: float = 0.2
     split_seed: int = 0
-    limit_files: Optional[int] = None  # per split, the first N sequences (quick runs, tests)
-    map_dir: Optional[str] = None  # folder with pruned_argoverse_{MIA_10316,PIT_10314}_vector_map.xml; None: no lanes
+    limit_files: int | None = None  # per split, the first N sequences (quick runs, tests)
+    map_dir: str | None = (
+        None  # folder with pruned_argoverse_{MIA_10316,PIT_10314}_vector_map.xml; None: no lanes
+    )
     dt: float = 0.1  # the resampling grid (s)
     max_gap: float = 0.3  # s; a larger gap between timestamps inside the needed span rejects the sequence
     edge_tolerance: float = 0.05  # s; a grid point this close outside a track's span takes the end value
@@ -111,11 +115,11 @@ class Argoverse1Source:
     def __init__(
         self,
         root: str,
-        split_dirs: Optional[dict[str, str]] = None,
+        split_dirs: dict[str, str] | None = None,
         val_fraction: float = 0.2,
         split_seed: int = 0,
-        limit_files: Optional[int] = None,
-        map_dir: Optional[str] = None,
+        limit_files: int | None = None,
+        map_dir: str | None = None,
         dt: float = 0.1,
         max_gap: float = 0.3,
         edge_tolerance: float = 0.05,
@@ -131,7 +135,9 @@ class Argoverse1Source:
         if not self.root.is_dir():
             raise DataSourceError(f"Argoverse 1 root {self.root} is not a folder; set data.source.root")
         if not dt > 0 or not max_gap > 0 or heading_lag < 1:
-            raise DataSourceError(f"need dt > 0, max_gap > 0, heading_lag >= 1 (got {dt}, {max_gap}, {heading_lag})")
+            raise DataSourceError(
+                f"need dt > 0, max_gap > 0, heading_lag >= 1 (got {dt}, {max_gap}, {heading_lag})"
+            )
         if not 0.0 <= val_fraction <= 1.0:
             raise DataSourceError(f"data.source.val_fraction must lie in [0, 1], got {val_fraction}")
         self.split_dirs = dict(split_dirs) if split_dirs else None
@@ -159,7 +165,9 @@ class Argoverse1Source:
     @staticmethod
     def _csvs(folder: Path) -> list[Path]:
         # Natural order (2.csv before 10.csv) so "the first N" reads as expected.
-        return sorted(folder.glob("*.csv"), key=lambda p: (0, int(p.stem), "") if p.stem.isdigit() else (1, 0, p.stem))
+        return sorted(
+            folder.glob("*.csv"), key=lambda p: (0, int(p.stem), "") if p.stem.isdigit() else (1, 0, p.stem)
+        )
 
     def _assign_splits(self) -> dict[str, list[Path]]:
         if self.split_dirs is not None:
@@ -179,13 +187,18 @@ class Argoverse1Source:
                 if len(nested) == 1:  # the sample's layout: <root>/data/*.csv
                     files = self._csvs(nested[0])
             n = len(files)
-            n_val = int(round(self.val_fraction * n))
+            n_val = round(self.val_fraction * n)
             if 0 < self.val_fraction < 1 and n >= 2:
                 n_val = min(max(n_val, 1), n - 1)
             val = set(np.random.default_rng(self.split_seed).permutation(n)[:n_val].tolist())
-            out = {"train": [f for i, f in enumerate(files) if i not in val], "val": [f for i, f in enumerate(files) if i in val]}
+            out = {
+                "train": [f for i, f in enumerate(files) if i not in val],
+                "val": [f for i, f in enumerate(files) if i in val],
+            }
         if not any(out.values()):
-            raise NoScenariosError(f"no Argoverse 1 sequence CSVs under {self.root} (split_dirs={self.split_dirs})")
+            raise NoScenariosError(
+                f"no Argoverse 1 sequence CSVs under {self.root} (split_dirs={self.split_dirs})"
+            )
         if self.limit_files is not None:
             out = {k: v[: self.limit_files] for k, v in out.items()}
         for split, files in out.items():
@@ -198,10 +211,14 @@ class Argoverse1Source:
 
     def _check_split(self, split: str) -> None:
         if split not in self._split_files:
-            raise UnknownSplitError(f"Argoverse 1 source has no split {split!r}; available: {tuple(self._split_files)}")
+            raise UnknownSplitError(
+                f"Argoverse 1 source has no split {split!r}; available: {tuple(self._split_files)}"
+            )
 
     # ---------------------------------------------------------------------------------------- rollouts
-    def rollouts(self, split: str, spec: RolloutSpec, discards: DiscardCounter, seed: int) -> Iterator[RolloutSample]:
+    def rollouts(
+        self, split: str, spec: RolloutSpec, discards: DiscardCounter, seed: int
+    ) -> Iterator[RolloutSample]:
         """One rollout per sequence (the AGENT's), in file order; rejected sequences are counted by reason.
 
         ``seed`` is unused: each sequence yields exactly one deterministic rollout and the split is fixed by
@@ -297,26 +314,46 @@ class Argoverse1Source:
         across a hole of the track longer than ``max_gap``.
         """
         inside = (grid >= t[0] - self.edge_tolerance) & (grid <= t[-1] + self.edge_tolerance)
+        out = np.stack([np.interp(grid, t, xy[:, 0]), np.interp(grid, t, xy[:, 1])], -1)  # clamps at the ends
         if len(t) > 1:
             right = np.clip(np.searchsorted(t, grid), 1, len(t) - 1)
-            hole = (t[right] - t[right - 1]) > self.max_gap
-            inside &= ~(hole & (grid > t[0]) & (grid < t[-1]))
-        out = np.stack([np.interp(grid, t, xy[:, 0]), np.interp(grid, t, xy[:, 1])], -1)  # clamps at the ends
+            left = right - 1
+            hole = ((t[right] - t[left]) > self.max_gap) & (grid > t[0]) & (grid < t[-1])
+            # Inside a hole only points next to an observation survive (as at the track's ends), with its value.
+            near_left = hole & (grid - t[left] <= self.edge_tolerance)
+            near_right = hole & ~near_left & (t[right] - grid <= self.edge_tolerance)
+            out[near_left], out[near_right] = xy[left[near_left]], xy[right[near_right]]
+            inside &= ~hole | near_left | near_right
         return out, inside
 
     # ---------------------------------------------------------------------------------------- reading
     def _read(self, path: Path) -> _Sequence:
         """Read and check one sequence; a named error says file, CSV line and what is wrong."""
 
-        def bad(reason: str, msg: str, cls: type[Argoverse1DataError] = BadSequenceError) -> Argoverse1DataError:
-            err = cls(f"{path}: {msg}; fix the file or set data.source.on_bad_sequence=skip (counted by reason)")
+        def bad(
+            reason: str, msg: str, cls: type[Argoverse1DataError] = BadSequenceError
+        ) -> Argoverse1DataError:
+            err = cls(
+                f"{path}: {msg}; fix the file or set data.source.on_bad_sequence=skip (counted by reason)"
+            )
             err.reason = reason  # type: ignore[attr-defined]
             return err
 
         try:
-            df = pd.read_csv(path, dtype={"TRACK_ID": str, "OBJECT_TYPE": str, "CITY_NAME": str}, skip_blank_lines=False)
-        except (EOFError, OSError, zlib.error, UnicodeDecodeError, pd.errors.ParserError, pd.errors.EmptyDataError) as e:
-            raise bad("corrupt_file", f"cannot be parsed as CSV ({type(e).__name__}: {e})", CorruptFileError) from e
+            df = pd.read_csv(
+                path, dtype={"TRACK_ID": str, "OBJECT_TYPE": str, "CITY_NAME": str}, skip_blank_lines=False
+            )
+        except (
+            EOFError,
+            OSError,
+            zlib.error,
+            UnicodeDecodeError,
+            pd.errors.ParserError,
+            pd.errors.EmptyDataError,
+        ) as e:
+            raise bad(
+                "corrupt_file", f"cannot be parsed as CSV ({type(e).__name__}: {e})", CorruptFileError
+            ) from e
         missing = [c for c in COLUMNS if c not in df.columns]
         if missing:
             raise bad("missing_column", f"missing column(s) {missing} of {list(COLUMNS)} (found {list(df.columns)})",
@@ -341,8 +378,11 @@ class Argoverse1Source:
             mask = mask_fn()
             if mask.any():
                 row = int(np.flatnonzero(mask)[0])
-                raise bad(reason, f"line {row + 2} (TRACK_ID {df['TRACK_ID'].iloc[row]!r}): {reason.replace('_', ' ')} "
-                                  f"in column '{column}' ({df[column].iloc[row]!r})")  # fmt: skip
+                msg = (
+                    f"line {row + 2} (TRACK_ID {df['TRACK_ID'].iloc[row]!r}): {reason.replace('_', ' ')} "
+                    f"in column '{column}' ({df[column].iloc[row]!r})"
+                )
+                raise bad(reason, msg)
         cities = df["CITY_NAME"].unique()
         if len(cities) != 1:
             raise bad("mixed_cities", f"rows name several cities {sorted(map(str, cities))}")
@@ -355,7 +395,9 @@ class Argoverse1Source:
         changes = np.flatnonzero(track_rank[codes] != row_rank)
         if len(changes):
             row = int(changes[0])
-            raise bad("inconsistent_object_type", f"line {row + 2}: track {tid[row]!r} changes its OBJECT_TYPE")
+            raise bad(
+                "inconsistent_object_type", f"line {row + 2}: track {tid[row]!r} changes its OBJECT_TYPE"
+            )
         if (track_rank == 0).sum() != 1:
             raise bad("agent_count", f"has {(track_rank == 0).sum()} AGENT track(s), expected exactly 1")
         # One sort by (agent rank, track id, time) gives every track as a contiguous, time-ordered slice.
@@ -377,8 +419,11 @@ class Argoverse1Source:
         jump = np.flatnonzero(same & (dist > self.max_jump * steps))
         if len(jump):
             row = int(order[jump[0] + 1])
-            raise bad("position_jump", f"line {row + 2} (TRACK_ID {tid[row]!r}): the track jumps "
-                                       f"{dist[jump[0]]:.1f} m from its previous observation (limit {self.max_jump:g} m per step)")  # fmt: skip
+            msg = (
+                f"line {row + 2} (TRACK_ID {tid[row]!r}): the track jumps {dist[jump[0]]:.1f} m from its previous "
+                f"observation (limit {self.max_jump:g} m per {self.dt:g} s step)"
+            )
+            raise bad("position_jump", msg)
         starts = np.concatenate([[0], np.flatnonzero(~same) + 1, [len(c)]])
         return _Sequence([str(uniq[k]) for k in order_tracks], starts, t, xy, str(cities[0]))
 

@@ -119,7 +119,9 @@ def _neighbor(value: str, path: Path, lane: str, key: str) -> int:
     try:
         return int(value)
     except ValueError:
-        raise ArgoverseMapError(f"{path}: lane {lane}: tag {key!r} is {value!r}, expected a lane id or 'None'") from None
+        raise ArgoverseMapError(
+            f"{path}: lane {lane}: tag {key!r} is {value!r}, expected a lane id or 'None'"
+        ) from None
 
 
 def load_vector_map(path: str | Path, city: str | None = None) -> CityLaneMap:
@@ -144,14 +146,20 @@ def load_vector_map(path: str | Path, city: str | None = None) -> CityLaneMap:
                 try:
                     nodes[int(elem.attrib["id"])] = (float(elem.attrib["x"]), float(elem.attrib["y"]))
                 except (KeyError, ValueError) as e:
-                    raise ArgoverseMapError(f"{path}: node {dict(elem.attrib)} lacks a valid id, x or y ({e})") from None
+                    raise ArgoverseMapError(
+                        f"{path}: node {dict(elem.attrib)} lacks a valid id, x or y ({e})"
+                    ) from None
             elif elem.tag == "way":
                 lanes.append(_parse_way(elem, nodes, path))
             else:
-                raise ArgoverseMapError(f"{path}: unexpected element <{elem.tag}> (expected <node> and <way> only)")
+                raise ArgoverseMapError(
+                    f"{path}: unexpected element <{elem.tag}> (expected <node> and <way> only)"
+                )
             root.clear()  # processed children are not kept: memory stays flat on the city-sized files
     except ET.ParseError as e:
-        raise ArgoverseMapError(f"{path}: not well-formed XML ({e}); re-extract the map from hd_maps.tar.gz") from e
+        raise ArgoverseMapError(
+            f"{path}: not well-formed XML ({e}); re-extract the map from hd_maps.tar.gz"
+        ) from e
     if not lanes:
         raise ArgoverseMapError(f"{path}: no <way> (lane) elements; is this an Argoverse 1 vector map?")
     lines = [ln["centerline"] for ln in lanes]
@@ -200,12 +208,16 @@ def _parse_way(elem: ET.Element, nodes: dict[int, tuple[float, float]], path: Pa
         raise ArgoverseMapError(f"{path}: lane {lane} lacks tag(s) {missing}")
     unknown_refs = [r for r in refs if r not in nodes]
     if unknown_refs:
-        raise ArgoverseMapError(f"{path}: lane {lane} refers to undefined node(s) {unknown_refs[:5]} (nodes precede ways)")
+        raise ArgoverseMapError(
+            f"{path}: lane {lane} refers to undefined node(s) {unknown_refs[:5]} (nodes precede ways)"
+        )
     if len(refs) < 2:
         raise ArgoverseMapError(f"{path}: lane {lane} has {len(refs)} centerline node(s), needs at least 2")
     turn = tags["turn_direction"]
     if turn not in TURN_CODES:
-        raise ArgoverseMapError(f"{path}: lane {lane}: turn_direction {turn!r} is not one of {sorted(TURN_CODES)}")
+        raise ArgoverseMapError(
+            f"{path}: lane {lane}: turn_direction {turn!r} is not one of {sorted(TURN_CODES)}"
+        )
     out["centerline"] = np.array([nodes[r] for r in refs], np.float64)
     out["has_traffic_control"] = _bool(tags["has_traffic_control"], path, lane, "has_traffic_control")
     out["is_intersection"] = _bool(tags["is_intersection"], path, lane, "is_intersection")

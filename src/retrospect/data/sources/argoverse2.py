@@ -28,9 +28,10 @@ from __future__ import annotations
 
 import logging
 from collections import Counter
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Dict, Iterator, List, Optional
+from typing import Any
 
 import numpy as np
 from omegaconf import MISSING
@@ -125,15 +126,16 @@ class Argoverse2SourceConfig:
     format: str = "forecasting"  # forecasting | sensor
     dt: float = 0.1  # profile step (interpolate ${..dt}); a whole multiple of 0.1 s
     phase: int = 0  # first 10 Hz step kept when dt > 0.1
-    split_dirs: Dict[str, str] = field(default_factory=lambda: {"train": "train", "val": "val"})  # "." = root
-    split_lists: Dict[str, List[str]] = field(default_factory=dict)  # split -> scenario/log ids (subset of its dir)
+    # split -> folder under root ("." = root). MISSING in the schema: a dict default would be merged with the YAML's
+    split_dirs: dict[str, str] = MISSING
+    split_lists: dict[str, list[str]] = field(default_factory=dict)  # split -> scenario/log ids (subset of its dir)
     targets: str = "focal"  # focal | scored (focal + scored) | vehicles | agents (the last two for sensor logs)
-    hop: Optional[int] = None  # steps between windows of one target (None: one window per target, where it starts)
+    hop: int | None = None  # steps between windows of one target (None: one window per target, where it starts)
     min_target_displacement: float = 0.0  # m over a window's current..future part; less -> target_stationary
     static_objects: bool = False  # static / background / construction objects (and parked bicycles) as OTHER
-    lane_types: List[str] = field(default_factory=lambda: ["VEHICLE", "BUS", "BIKE"])
+    lane_types: list[str] = field(default_factory=lambda: ["VEHICLE", "BUS", "BIKE"])
     include_ego: bool = True  # sensor: add the ego from the pose table when there is no EGO_VEHICLE track
-    ego_size: List[float] = field(default_factory=lambda: [4.87, 1.85])  # length, width (m) of the AV2 ego car
+    ego_size: list[float] = field(default_factory=lambda: [4.87, 1.85])  # length, width (m) of the AV2 ego car
     on_bad_track: str = "error"  # error | skip (count) a track with NaN/absurd values or an unknown type
     on_bad_file: str = "error"  # error | skip (count) a truncated/corrupt file or one missing columns
     max_abs_coordinate: float = 1.0e6  # m
@@ -151,15 +153,15 @@ class Argoverse2Source:
         format: str = "forecasting",
         dt: float = 0.1,
         phase: int = 0,
-        split_dirs: Optional[Dict[str, str]] = None,
-        split_lists: Optional[Dict[str, List[str]]] = None,
+        split_dirs: dict[str, str] | None = None,
+        split_lists: dict[str, list[str]] | None = None,
         targets: str = "focal",
-        hop: Optional[int] = None,
+        hop: int | None = None,
         min_target_displacement: float = 0.0,
         static_objects: bool = False,
-        lane_types: Optional[List[str]] = None,
+        lane_types: list[str] | None = None,
         include_ego: bool = True,
-        ego_size: Optional[List[float]] = None,
+        ego_size: list[float] | None = None,
         on_bad_track: str = "error",
         on_bad_file: str = "error",
         max_abs_coordinate: float = 1.0e6,
@@ -172,11 +174,11 @@ class Argoverse2Source:
             )
         self.format = check_choice("format", format, ("forecasting", "sensor"))
         ratio = float(dt) / SOURCE_DT
-        self.k = int(round(ratio))
+        self.k = round(ratio)
         if self.k < 1 or abs(ratio - self.k) > 1e-6:
-            raise DataSourceError(f"config dt={dt} must be a whole multiple of Argoverse 2's step {SOURCE_DT} s")
+            raise DataSourceError(f"data.source.dt={dt} must be a whole multiple of Argoverse 2's step {SOURCE_DT} s")
         if not 0 <= int(phase) < self.k:
-            raise DataSourceError(f"config phase={phase} must be in 0..{self.k - 1} for dt={dt}")
+            raise DataSourceError(f"data.source.phase={phase} must be in 0..{self.k - 1} for dt={dt}")
         self.dt = float(dt)
         self.phase = int(phase)
         self.split_dirs = dict({"train": "train", "val": "val"} if split_dirs is None else split_dirs)
@@ -188,7 +190,7 @@ class Argoverse2Source:
         if self.format == "sensor" and self.targets in ("focal", "scored"):
             raise DataSourceError("sensor logs have no focal/scored tracks: set targets to vehicles or agents")
         if hop is not None and hop < 1:
-            raise DataSourceError(f"config hop={hop} must be >= 1 or null")
+            raise DataSourceError(f"data.source.hop={hop} must be >= 1 or null")
         self.hop = hop
         self.min_target_displacement = float(min_target_displacement)
         self.static_objects = bool(static_objects)
@@ -267,7 +269,11 @@ class Argoverse2Source:
     # ---- rollouts -------------------------------------------------------------------------------------------
 
     def rollouts(self, split: str, spec: RolloutSpec, discards: DiscardCounter, seed: int) -> Iterator[RolloutSample]:
-        """All rollouts of ``split`` in id order (``seed`` unused: nothing here is random)."""
+        """All rollouts of ``split`` in id order (``seed`` unused: nothing here is random).
+
+        ``self.stats`` is reset when the iteration starts and then counts non-discard events of this split.
+        """
+        self.stats.clear()
         bad_file = BadPolicy(self.on_bad_file, discards, "bad_file")
         for item in self.items(split):
             try:

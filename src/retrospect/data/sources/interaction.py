@@ -17,10 +17,10 @@ import fnmatch
 import logging
 import re
 import zlib
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from enum import Enum
 from pathlib import Path
-from typing import Iterator, Optional
 
 import numpy as np
 import pandas as pd
@@ -74,7 +74,19 @@ class BadInputPolicy(str, Enum):
 
 
 # --------------------------------------------------------------------------------------------------- schema
-VEHICLE_COLUMNS = ("track_id", "frame_id", "timestamp_ms", "agent_type", "x", "y", "vx", "vy", "psi_rad", "length", "width")
+VEHICLE_COLUMNS = (
+    "track_id",
+    "frame_id",
+    "timestamp_ms",
+    "agent_type",
+    "x",
+    "y",
+    "vx",
+    "vy",
+    "psi_rad",
+    "length",
+    "width",
+)
 PEDESTRIAN_COLUMNS = ("track_id", "frame_id", "timestamp_ms", "agent_type", "x", "y", "vx", "vy")
 
 #: INTERACTION ``agent_type`` labels. The data set does not separate pedestrians from cyclists
@@ -96,7 +108,15 @@ PEDESTRIAN_MIN_SPEED = 0.2
 NON_DRIVABLE_SUBTYPES = {"crosswalk", "walkway", "stairs", "exit", "emergency_lane"}
 
 _SPEED = re.compile(r"^\s*(\d+(?:\.\d+)?)\s*(mph|kmh|km/h|kph|mps|m/s)?\s*$", re.IGNORECASE)
-_SPEED_UNITS = {"mph": 0.44704, "kmh": 1 / 3.6, "km/h": 1 / 3.6, "kph": 1 / 3.6, "mps": 1.0, "m/s": 1.0, None: 1 / 3.6}
+_SPEED_UNITS = {
+    "mph": 0.44704,
+    "kmh": 1 / 3.6,
+    "km/h": 1 / 3.6,
+    "kph": 1 / 3.6,
+    "mps": 1.0,
+    "m/s": 1.0,
+    None: 1 / 3.6,
+}
 
 
 @dataclass
@@ -104,14 +124,16 @@ class InteractionSourceConfig:
     """Schema of ``data.source`` for INTERACTION (checked by Hydra at composition)."""
 
     _target_: str = "retrospect.data.sources.interaction.InteractionSource"
-    root: str = MISSING  # folder holding <location>/vehicle_tracks_XXX.csv[.gz] (the release's recorded_trackfiles)
+    root: str = (
+        MISSING  # folder holding <location>/vehicle_tracks_XXX.csv[.gz] (the release's recorded_trackfiles)
+    )
     map_dir: str = MISSING  # folder holding <location>.osm
     dt: float = 0.1  # seconds per timestep; a multiple of the files' frame period (10 Hz) subsamples frames
     hop: int = 10  # timesteps between the starts of consecutive windows of one target
-    locations: Optional[list[str]] = None  # only these location folders (None = all)
-    files: Optional[list[str]] = None  # glob patterns on "<location>/<file name>" (None = all vehicle files)
-    limit_files: Optional[int] = None  # per split, the first N recordings after splitting (quick runs, tests)
-    val_list: Optional[str] = None  # official "validation-set-list" file; overrides val_fraction when given
+    locations: list[str] | None = None  # only these location folders (None = all)
+    files: list[str] | None = None  # glob patterns on "<location>/<file name>" (None = all vehicle files)
+    limit_files: int | None = None  # per split, the first N recordings after splitting (quick runs, tests)
+    val_list: str | None = None  # official "validation-set-list" file; overrides val_fraction when given
     val_fraction: float = 0.2  # per location, this share of recordings (at least 1 and at most n-1) is val
     split_seed: int = 0  # seeds the per-location assignment (independent of the training seed)
     include_pedestrians: bool = True  # add pedestrian_tracks_XXX of the same recording as context agents
@@ -132,7 +154,7 @@ class RecordingFile:
 
     location: str
     vehicles: Path
-    pedestrians: Optional[Path] = None
+    pedestrians: Path | None = None
 
     @property
     def stem(self) -> str:  # "vehicle_tracks_000"
@@ -172,10 +194,10 @@ class InteractionSource:
         map_dir: str,
         dt: float = 0.1,
         hop: int = 10,
-        locations: Optional[list[str]] = None,
-        files: Optional[list[str]] = None,
-        limit_files: Optional[int] = None,
-        val_list: Optional[str] = None,
+        locations: list[str] | None = None,
+        files: list[str] | None = None,
+        limit_files: int | None = None,
+        val_list: str | None = None,
         val_fraction: float = 0.2,
         split_seed: int = 0,
         include_pedestrians: bool = True,
@@ -261,7 +283,9 @@ class InteractionSource:
         for path in sorted(folder.glob(f"{prefix}*.csv.gz")) + sorted(folder.glob(f"{prefix}*.csv")):
             stem = path.name.split(".")[0]
             if stem in out:
-                log.warning("%s and %s hold the same recording; using the uncompressed %s", out[stem], path, path.name)
+                log.warning(
+                    "%s and %s hold the same recording; using the uncompressed %s", out[stem], path, path.name
+                )
             out[stem] = path
         return out
 
@@ -276,9 +300,11 @@ class InteractionSource:
         else:
             for loc, recs in sorted(by_loc.items()):
                 n = len(recs)
-                n_val = int(round(self.val_fraction * n))
+                n_val = round(self.val_fraction * n)
                 if 0 < self.val_fraction < 1 and n >= 2:
-                    n_val = min(max(n_val, 1), n - 1)  # both splits see every location when it has 2+ recordings
+                    n_val = min(
+                        max(n_val, 1), n - 1
+                    )  # both splits see every location when it has 2+ recordings
                 # Seed per location from a stable hash (not Python's salted hash()), so adding a location
                 # does not reshuffle the others.
                 rng = np.random.default_rng([self.split_seed, zlib.crc32(loc.encode())])
@@ -290,14 +316,21 @@ class InteractionSource:
         if self.limit_files is not None:
             out = {k: v[: self.limit_files] for k, v in out.items()}
         for split, recs in out.items():
-            log.info("INTERACTION %s: %d recordings (%s)", split, len(recs), ", ".join(sorted({r.location for r in recs})))
+            log.info(
+                "INTERACTION %s: %d recordings (%s)",
+                split,
+                len(recs),
+                ", ".join(sorted({r.location for r in recs})),
+            )
         return out
 
     @staticmethod
     def _read_val_list(path: Path) -> list[str]:
         """Parse the official list: a location line, then its ``vehicle_tracks_XXX`` lines; blank lines separate."""
         if not path.is_file():
-            raise DataSourceError(f"data.source.val_list {path} does not exist; point it at the validation-set list or set it to null")
+            raise DataSourceError(
+                f"data.source.val_list {path} does not exist; point it at the validation-set list or set it to null"
+            )
         names, loc = [], None
         for lineno, raw in enumerate(path.read_text().splitlines(), 1):
             line = raw.strip()
@@ -321,7 +354,9 @@ class InteractionSource:
             raise UnknownSplitError(f"INTERACTION has no split {split!r}; available: {self.splits}")
 
     # ---------------------------------------------------------------------------------------- rollouts
-    def rollouts(self, split: str, spec: RolloutSpec, discards: DiscardCounter, seed: int) -> Iterator[RolloutSample]:
+    def rollouts(
+        self, split: str, spec: RolloutSpec, discards: DiscardCounter, seed: int
+    ) -> Iterator[RolloutSample]:
         """Rollouts of every vehicle of every recording in ``split``, in file order.
 
         ``seed`` is not used: cutting is deterministic and the split is fixed by ``split_seed`` so that runs with
@@ -374,7 +409,14 @@ class InteractionSource:
         try:
             # skip_blank_lines=False keeps pandas row i on CSV line i + 2, so errors can cite the line.
             df = pd.read_csv(path, dtype={"track_id": str, "agent_type": str}, skip_blank_lines=False)
-        except (EOFError, OSError, zlib.error, UnicodeDecodeError, pd.errors.ParserError, pd.errors.EmptyDataError) as e:
+        except (
+            EOFError,
+            OSError,
+            zlib.error,
+            UnicodeDecodeError,
+            pd.errors.ParserError,
+            pd.errors.EmptyDataError,
+        ) as e:
             raise CorruptFileError(
                 f"{path}: cannot be read as a CSV track file ({type(e).__name__}: {e}); the file is probably "
                 "truncated or corrupt: re-extract it from the INTERACTION release, or set "
@@ -389,7 +431,11 @@ class InteractionSource:
         n = len(df)
         checks = _Checks(np.zeros(n, np.int8), np.full(n, "", object))
         track = df["track_id"]
-        checks.flag(track.isna().to_numpy() | (track.astype(str).str.strip() == "").to_numpy(), "missing_value", "track_id")
+        checks.flag(
+            track.isna().to_numpy() | (track.astype(str).str.strip() == "").to_numpy(),
+            "missing_value",
+            "track_id",
+        )
         numeric = [c for c in columns if c not in ("track_id", "agent_type")]
         values = {}
         for c in numeric:
@@ -407,10 +453,14 @@ class InteractionSource:
         if "length" in values:
             for c in ("length", "width"):
                 checks.flag(values[c] <= 0, "invalid_size", c)
-        checks.flag(df.duplicated(["track_id", "frame_id"], keep="first").to_numpy(), "duplicate_frame", "frame_id")
+        checks.flag(
+            df.duplicated(["track_id", "frame_id"], keep="first").to_numpy(), "duplicate_frame", "frame_id"
+        )
         ok = checks.reason == 0
         frame_step = self._check_timing(path, frame, values["timestamp_ms"], ok, checks)
-        self._check_jumps(df["track_id"].to_numpy(), frame, values["x"], values["y"], checks.reason == 0, checks)
+        self._check_jumps(
+            df["track_id"].to_numpy(), frame, values["x"], values["y"], checks.reason == 0, checks
+        )
 
         bad = np.flatnonzero(checks.reason)
         if len(bad):
@@ -438,7 +488,9 @@ class InteractionSource:
         out.attrs["frame_step"] = frame_step  # frames per dt, checked against the file's frame period
         return out
 
-    def _check_timing(self, path: Path, frame: np.ndarray, ts: np.ndarray, ok: np.ndarray, checks: _Checks) -> int:
+    def _check_timing(
+        self, path: Path, frame: np.ndarray, ts: np.ndarray, ok: np.ndarray, checks: _Checks
+    ) -> int:
         """Frame ids index time: check that timestamps follow one frame period that divides ``dt``.
 
         Returns the number of frames per ``dt`` (1 at 10 Hz with dt 0.1; 2 subsamples to 5 Hz).
@@ -451,7 +503,9 @@ class InteractionSource:
         step = np.diff(f) > 0
         period = float(np.median(np.diff(t)[step] / np.diff(f)[step]))  # ms per frame (100 in INTERACTION)
         if not period > 0:
-            raise CorruptFileError(f"{path}: timestamp_ms does not increase with frame_id; cannot derive the frame period")
+            raise CorruptFileError(
+                f"{path}: timestamp_ms does not increase with frame_id; cannot derive the frame period"
+            )
         offset = float(np.median(t - f * period))
         checks.flag(np.abs(ts - (frame * period + offset)) > 1.0, "timestamp_mismatch", "timestamp_ms")
         ratio = self.dt * 1000.0 / period
@@ -460,7 +514,7 @@ class InteractionSource:
                 f"{path}: frames are {period:g} ms apart, so data.source.dt={self.dt} s is not a whole number of "
                 f"frames; use a multiple of {period / 1000:g} s"
             )
-        return int(round(ratio))
+        return round(ratio)
 
     def _check_jumps(self, tid: np.ndarray, frame: np.ndarray, x: np.ndarray, y: np.ndarray, ok: np.ndarray,
                      checks: _Checks) -> None:  # fmt: skip
@@ -496,11 +550,15 @@ class InteractionSource:
         )
 
     # ---------------------------------------------------------------------------------------- arrays
-    def _to_recording(self, rec: RecordingFile, tables: list[tuple[pd.DataFrame, bool]], lanes: LaneMap) -> Recording:
+    def _to_recording(
+        self, rec: RecordingFile, tables: list[tuple[pd.DataFrame, bool]], lanes: LaneMap
+    ) -> Recording:
         """Vehicle (and pedestrian) rows -> one Recording over the recording's frame range, subsampled by dt."""
         steps = {t.attrs["frame_step"] for t, _ in tables if len(t) > 1}
         if len(steps) > 1:
-            raise DataSourceError(f"recording {rec.name}: its vehicle and pedestrian files have different frame periods")
+            raise DataSourceError(
+                f"recording {rec.name}: its vehicle and pedestrian files have different frame periods"
+            )
         k = steps.pop() if steps else 1
         frames = [t["frame_id"].to_numpy() for t, _ in tables if len(t)]
         f0 = int(min(f.min() for f in frames)) if frames else 0
@@ -539,7 +597,9 @@ class InteractionSource:
         valid[a_idx, t_idx] = True
         first = table.groupby("track_id", sort=False).first().reindex(ids)
         if is_vehicle:
-            yaw[a_idx, t_idx] = np.arctan2(np.sin(table["psi_rad"]), np.cos(table["psi_rad"]))  # wrap to (-pi, pi]
+            yaw[a_idx, t_idx] = np.arctan2(
+                np.sin(table["psi_rad"]), np.cos(table["psi_rad"])
+            )  # wrap to (-pi, pi]
             sizes = first[["length", "width"]].to_numpy(np.float32)
         else:
             # No heading column: direction of the velocity; below walking noise keep the previous heading.
@@ -633,7 +693,9 @@ def load_lanelet_lanes(path: Path) -> LaneMap:
     try:
         lmap = lanelet2.io.load(str(path), UtmProjector(lanelet2.io.Origin(0.0, 0.0)))
     except RuntimeError as e:
-        raise MapLoadError(f"{path}: lanelet2 could not load the map ({e}); re-extract it from the release") from e
+        raise MapLoadError(
+            f"{path}: lanelet2 could not load the map ({e}); re-extract it from the release"
+        ) from e
     turn_codes = {"left": 1.0, "right": -1.0, "straight": 0.0}
     lines, attrs, ids = [], [], []
     skipped = 0
@@ -658,7 +720,9 @@ def load_lanelet_lanes(path: Path) -> LaneMap:
         ])  # fmt: skip
         ids.append(str(ll.id))
     if skipped:
-        log.warning("%s: %d lanelet(s) with a degenerate centerline (< 2 finite points) are not lanes", path, skipped)
+        log.warning(
+            "%s: %d lanelet(s) with a degenerate centerline (< 2 finite points) are not lanes", path, skipped
+        )
     lanes = LaneMap(lines, np.asarray(attrs, np.float32).reshape(-1, len(LANE_ATTRIBUTES)), ids)
     lanes.validate(str(path))
     return lanes

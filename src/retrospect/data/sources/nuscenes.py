@@ -37,9 +37,10 @@ from __future__ import annotations
 import json
 import logging
 from collections import Counter
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Dict, Iterator, Optional
+from typing import Any
 
 import numpy as np
 from omegaconf import MISSING
@@ -129,7 +130,8 @@ class NuScenesSourceConfig:
     version: str = "v1.0-trainval"  # v1.0-trainval | v1.0-mini
     dt: float = 0.5  # must be the keyframe step 0.5 s (interpolate ``${..dt}`` from the data profile)
     # our split name -> challenge split (train, train_val, val, mini_train, mini_val). The paper: train / val.
-    challenge_splits: Dict[str, str] = field(default_factory=lambda: {"train": "train", "val": "val"})
+    # (MISSING in the schema: a dict default would be merged with, not replaced by, the YAML value)
+    challenge_splits: dict[str, str] = MISSING
     token_step: str = "last"  # the challenge token is the current time of the last (or first) rollout step
     map: bool = True  # lanes from the map expansion (maps/expansion/<location>.json, v1.3)
     on_missing_map: str = "error"  # error | map_free (a location without expansion gets no lanes, counted)
@@ -170,7 +172,7 @@ class NuScenesSource:
         dataroot: str,
         version: str = "v1.0-trainval",
         dt: float = 0.5,
-        challenge_splits: Optional[Dict[str, str]] = None,
+        challenge_splits: dict[str, str] | None = None,
         token_step: str = "last",
         map: bool = True,
         on_missing_map: str = "error",
@@ -293,8 +295,17 @@ class NuScenesSource:
             return
         self._devkit = _import_devkit()
         log.info("loading nuScenes %s from %s (v1.0-trainval needs several GB of RAM)", self.version, self.dataroot)
-        self._nusc = self._devkit["NuScenes"](version=self.version, dataroot=str(self.dataroot), verbose=False)
-        self._helper = self._devkit["PredictHelper"](self._nusc)
+        try:
+            nusc = self._devkit["NuScenes"](version=self.version, dataroot=str(self.dataroot), verbose=False)
+            helper = self._devkit["PredictHelper"](nusc)
+        except (ValueError, KeyError, TypeError, AssertionError, IndexError) as e:
+            # json.JSONDecodeError is a ValueError; a record missing a key the devkit indexes is a KeyError
+            what = f"missing key {e.args[0]!r} in a record" if isinstance(e, KeyError) else f"{type(e).__name__}: {e}"
+            raise BadFileError(
+                f"the nuScenes devkit could not load the tables in {self.dataroot / self.version} ({what}); a table is "
+                "truncated or not in the nuScenes schema: re-download the metadata"
+            ) from e
+        self._nusc, self._helper = nusc, helper
 
     def tokens(self, split: str) -> list[str]:
         """The challenge split's ``"<instance>_<sample>"`` tokens, in the devkit's order."""
@@ -426,11 +437,15 @@ class NuScenesSource:
     # ---- rollouts -------------------------------------------------------------------------------------------
 
     def rollouts(self, split: str, spec: RolloutSpec, discards: DiscardCounter, seed: int) -> Iterator[RolloutSample]:
-        """One rollout per challenge token, in the split's order (``seed`` unused: nothing here is random)."""
+        """One rollout per challenge token, in the split's order (``seed`` unused: nothing here is random).
+
+        ``self.stats`` is reset when the iteration starts and then counts non-discard events of this split.
+        """
         tokens = self.tokens(split)
+        self.stats.clear()
         nusc = self._nusc
-        sample_index = nusc._token2ind["sample"]  # the devkit's own token -> row index
-        missing = [tok for tok in tokens if tok.split("_", 1)[-1] not in sample_index]
+        known = {rec["token"] for rec in nusc.sample}
+        missing = [tok for tok in tokens if tok.split("_", 1)[-1] not in known]
         if missing:
             raise SplitError(
                 f"{len(missing)} of {len(tokens)} tokens of challenge split {self.challenge_splits[split]!r} refer to "
@@ -492,7 +507,7 @@ class NuScenesSource:
         lanes = LaneMap.empty()
         loc_lanes = self._location_lanes(table.location) if self.map else None
         if loc_lanes is not None:
-            lane_map, index = loc_lanes
+            _, index = loc_lanes
             lanes = index.near(table.positions[target_row, current], lane_crop_radius(spec))
         elif self.map:
             self.stats[f"map_free:{table.location}"] += 1

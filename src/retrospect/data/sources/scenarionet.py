@@ -29,9 +29,10 @@ import logging
 import math
 import pickle
 from collections import Counter
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Dict, Iterator, List, Optional
+from typing import Any
 
 import numpy as np
 from omegaconf import MISSING
@@ -39,7 +40,7 @@ from omegaconf import MISSING
 from retrospect.data.lanes import resample_polyline
 from retrospect.data.rollout import DiscardCounter, RolloutSample, RolloutSpec, cut_rollouts
 from retrospect.data.scenario import LANE_ATTRIBUTES, AgentType, LaneMap, Recording
-from retrospect.errors import DataSourceError, NoScenariosError
+from retrospect.errors import DataSourceError
 
 log = logging.getLogger(__name__)
 
@@ -77,7 +78,7 @@ BAD_POLICIES = ("error", "skip")
 
 def check_choice(name: str, value: str, allowed: tuple[str, ...]) -> str:
     if value not in allowed:
-        raise DataSourceError(f"config {name}={value!r} is not one of {allowed}; set it to one of them")
+        raise DataSourceError(f"data.source.{name}={value!r} is not one of {allowed}; set it to one of them")
     return value
 
 
@@ -384,10 +385,12 @@ class ScenarioNetSourceConfig:
     min_target_displacement: float = 0.0  # m over a window's current..future part; less -> target_stationary
     hop: int = 1  # steps between consecutive windows of one target (1 = every sample, like the nuScenes challenge)
     static_objects: bool = False  # keep cones/barriers as OTHER agents
-    lane_types: List[str] = field(default_factory=lambda: list(DEFAULT_LANE_TYPES))
-    split_dirs: Dict[str, str] = field(default_factory=dict)  # split -> subfolder of root holding only that split
-    split_lists: Dict[str, List[str]] = field(default_factory=dict)  # split -> scenario ids (file stem or id)
-    split_fractions: Dict[str, float] = field(default_factory=lambda: {"train": 0.8, "val": 0.2})
+    lane_types: list[str] = field(default_factory=lambda: list(DEFAULT_LANE_TYPES))
+    split_dirs: dict[str, str] = field(default_factory=dict)  # split -> subfolder of root holding only that split
+    split_lists: dict[str, list[str]] = field(default_factory=dict)  # split -> scenario ids (file stem or id)
+    # split -> fraction of the remaining scenarios, by stable hash (MISSING in the schema: a dict default would be
+    # merged with, not replaced by, the YAML value)
+    split_fractions: dict[str, float] = MISSING
     on_bad_track: str = "error"  # error | skip (count) a malformed track or lane
     on_bad_file: str = "error"  # error | skip (count) a truncated/corrupt file or one missing mandatory keys
     max_abs_coordinate: float = 1.0e6  # m; larger |x|, |y| is treated as corrupt
@@ -411,10 +414,10 @@ class ScenarioNetSource:
         min_target_displacement: float = 0.0,
         hop: int = 1,
         static_objects: bool = False,
-        lane_types: Optional[List[str]] = None,
-        split_dirs: Optional[Dict[str, str]] = None,
-        split_lists: Optional[Dict[str, List[str]]] = None,
-        split_fractions: Optional[Dict[str, float]] = None,
+        lane_types: list[str] | None = None,
+        split_dirs: dict[str, str] | None = None,
+        split_lists: dict[str, list[str]] | None = None,
+        split_fractions: dict[str, float] | None = None,
         on_bad_track: str = "error",
         on_bad_file: str = "error",
         max_abs_coordinate: float = 1.0e6,
@@ -426,9 +429,9 @@ class ScenarioNetSource:
                 "holding the converted *.pkl files"
             )
         if not dt > 0:
-            raise DataSourceError(f"config dt={dt} must be positive")
+            raise DataSourceError(f"data.source.dt={dt} must be positive")
         if hop < 1:
-            raise DataSourceError(f"config hop={hop} must be >= 1")
+            raise DataSourceError(f"data.source.hop={hop} must be >= 1")
         self.dt = float(dt)
         self.phase = int(phase)
         self.targets = check_choice("targets", targets, TARGET_MODES)
@@ -447,9 +450,9 @@ class ScenarioNetSource:
         self.stats: Counter = Counter()
 
         self._files = self._discover()
-        self.splits: tuple[str, ...] = tuple(
-            dict.fromkeys([*self.split_dirs, *self.split_lists, *[k for k, v in self.split_fractions.items() if v > 0]])
-        )
+        names = dict.fromkeys([*self.split_dirs, *self.split_lists, *[k for k, v in self.split_fractions.items() if v > 0]])
+        canonical = [s for s in ("train", "val", "test") if s in names]
+        self.splits: tuple[str, ...] = tuple(canonical + [s for s in names if s not in canonical])
 
     # ---- files and splits ---------------------------------------------------------------------------------
 
@@ -522,8 +525,12 @@ class ScenarioNetSource:
     # ---- reading ------------------------------------------------------------------------------------------
 
     def rollouts(self, split: str, spec: RolloutSpec, discards: DiscardCounter, seed: int) -> Iterator[RolloutSample]:
-        """All rollouts of ``split`` in file order (``seed`` unused: nothing here is random)."""
+        """All rollouts of ``split`` in file order (``seed`` unused: nothing here is random).
+
+        ``self.stats`` is reset when the iteration starts and then counts non-discard events of this split.
+        """
         files = self.files(split)
+        self.stats.clear()
         bad_file = BadPolicy(self.on_bad_file, discards, "bad_file")
         for path in files:
             try:
@@ -556,21 +563,21 @@ class ScenarioNetSource:
             raise BadFileError(f"{path}: 'metadata' and 'tracks' must be dicts")
         src_dt, n_src = self._source_timing(path, data)
         ratio = self.dt / src_dt
-        k = int(round(ratio))
+        k = round(ratio)
         if k < 1 or abs(ratio - k) > 1e-3:
             raise BadFileError(
                 f"{path}: profile dt {self.dt} s is not a whole multiple of the source step {src_dt} s; "
                 f"choose data.dt as k * {src_dt}"
             )
         if not 0 <= self.phase < k:
-            raise DataSourceError(f"config phase={self.phase} must be in 0..{k - 1} for dt {self.dt} / {src_dt}")
+            raise DataSourceError(f"data.source.phase={self.phase} must be in 0..{k - 1} for dt {self.dt} / {src_dt}")
         keep = np.arange(self.phase, n_src, k)
 
         sdc = str(meta.get("sdc_id", ""))
         ids, types, pos, yaw, vel, valid, sizes = [], [], [], [], [], [], []
         for tid, track in data["tracks"].items():
             tid = str(tid)
-            parsed = self._parse_track(path, tid, track, n_src, bad_track)
+            parsed = self._parse_track(path, tid, track, n_src, src_dt, bad_track)
             if parsed is None:
                 continue
             a_type, p, h, v, ok, size = parsed
@@ -631,7 +638,7 @@ class ScenarioNetSource:
             raise BadFileError(f"{path}: source step {src_dt} s is not positive")
         return src_dt, n
 
-    def _parse_track(self, path: Path, tid: str, track: Any, n: int, bad: BadPolicy):
+    def _parse_track(self, path: Path, tid: str, track: Any, n: int, src_dt: float, bad: BadPolicy):
         """-> (AgentType, pos (n,2), yaw (n,), vel (n,2), valid (n,), size (2,)) or None (static / skipped)."""
         where = f"{path}: tracks[{tid!r}]"
         if not isinstance(track, dict) or "type" not in track or not isinstance(track.get("state"), dict):
@@ -677,7 +684,7 @@ class ScenarioNetSource:
             return None
         p = p[:, :2]
         if v is None:
-            v = finite_difference_velocity(p[None], ok[None], np.arange(n, dtype=np.float64))[0]
+            v = finite_difference_velocity(p[None], ok[None], np.arange(n, dtype=np.float64) * src_dt)[0]
         elif v.shape[0] != n or v.ndim != 2 or v.shape[1] < 2:
             bad(BadRecordError(f"{where}.state.velocity has shape {v.shape}, expected ({n}, 2)"), "bad_shape")
             return None

@@ -26,7 +26,7 @@ class NetworkSettings:
     lane_numbers: tuple[int, int] = (1, 3)
     edge_length: tuple[float, float] = (100.0, 220.0)
     speed_limit: tuple[float, float] = (11.1, 16.7)
-    network_size: tuple[int, int] = (3, 5)  # junctions per side (grid), rings (spider), cells per side (random)
+    network_size: tuple[int, int] = (3, 5)  # ~junctions per side; see NetworkSpec.size
     random_lane_fraction: float = 0.5
 
     def check(self) -> None:
@@ -57,7 +57,7 @@ class NetworkSpec:
     random_lanes: bool  # draw each edge's lane count from [1, lanes]
     edge_length: float  # metres between junctions (spider: ring spacing; random: mean edge length)
     speed_limit: float  # m/s
-    size: int  # junctions per side (grid), rings (spider), grid cells per side (random)
+    size: int  # grid: junctions per side; spider: size - 1 rings (2..3); random: size * (size + 1) junctions
     arms: int  # spider arms (unused otherwise)
     seed: int
 
@@ -70,7 +70,7 @@ class NetworkSpec:
             args = [
                 "--spider",
                 f"--spider.arm-number={self.arms}",
-                f"--spider.circle-number={self.size}",
+                f"--spider.circle-number={max(2, min(self.size - 1, 3))}",
                 f"--spider.space-radius={L}",
                 f"--spider.attach-length={L}",
             ]
@@ -79,7 +79,7 @@ class NetworkSpec:
             args = [
                 "--rand",
                 "--rand.grid",
-                f"--rand.iterations={self.size * self.size * 4}",
+                f"--rand.iterations={self.size * (self.size + 1)}",
                 f"--rand.min-distance={self.edge_length * 0.8:.1f}",
                 f"--rand.max-distance={self.edge_length * 1.6:.1f}",
                 "--rand.connectivity=0.9",
