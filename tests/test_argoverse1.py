@@ -14,20 +14,19 @@ import pandas as pd
 import pytest
 
 from retrospect.data.rollout import DiscardCounter, RolloutSpec
-from retrospect.data.sources.argoverse1 import (
-    Argoverse1Source,
-    BadSequenceError,
-    MissingColumnError,
-    UnknownSplitError,
-    finite_velocities,
-    motion_headings,
-)
+from retrospect.data.sources.argoverse1 import Argoverse1Source, BadSequenceError
 from retrospect.data.sources.argoverse1_map import (
     ArgoverseMapError,
     MissingCityMapError,
     city_map_path,
     load_vector_map,
     map_file_name,
+)
+from retrospect.data.sources.common import (
+    MissingColumnError,
+    UnknownSplitError,
+    finite_velocities,
+    motion_headings,
 )
 
 SHARED = Path(

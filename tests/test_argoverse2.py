@@ -22,7 +22,7 @@ from retrospect.data.lanes import resample_polyline
 from retrospect.data.rollout import DiscardCounter, RolloutSpec
 from retrospect.data.scenario import AgentType
 from retrospect.data.sources.argoverse2 import Argoverse2Source
-from retrospect.data.sources.scenarionet import (
+from retrospect.data.sources.common import (
     BadFileError,
     BadRecordError,
     MissingExtraError,

@@ -17,14 +17,12 @@ import pytest
 from retrospect.data.batch import collate_rollouts
 from retrospect.data.rollout import DiscardCounter, RolloutSpec
 from retrospect.data.scenario import AgentType
+from retrospect.data.sources.common import CorruptFileError, MissingColumnError, UnknownSplitError
 from retrospect.data.sources.interaction import (
     BadTrackError,
-    CorruptFileError,
     InteractionSource,
-    MissingColumnError,
     MissingMapError,
     UnknownAgentTypeError,
-    UnknownSplitError,
     load_lanelet_lanes,
     parse_speed,
 )

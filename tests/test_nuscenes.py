@@ -23,12 +23,12 @@ from fixtures.nuscenes_fixture import (
 
 from retrospect.data.rollout import DiscardCounter, RolloutSpec
 from retrospect.data.scenario import AgentType
+from retrospect.data.sources.common import BadFileError, BadRecordError, MissingExtraError, SplitError
 from retrospect.data.sources.nuscenes import (
     NuScenesFileMissingError,
     NuScenesSource,
     quaternion_yaw,
 )
-from retrospect.data.sources.scenarionet import BadFileError, BadRecordError, MissingExtraError, SplitError
 from retrospect.errors import DataSourceError
 
 SPEC = RolloutSpec(history=4, future=12, steps=7, stride=1)

@@ -17,16 +17,14 @@ import pytest
 from retrospect.data.lanes import resample_polyline
 from retrospect.data.rollout import DiscardCounter, RolloutSpec
 from retrospect.data.scenario import AgentType
-from retrospect.data.sources.scenarionet import (
+from retrospect.data.sources.common import (
     BadFileError,
     BadRecordError,
-    ScenarioNetSource,
     SplitError,
-    UnsafePickleError,
     assign_splits,
     lane_turn_direction,
-    load_scenario_pickle,
 )
+from retrospect.data.sources.scenarionet import ScenarioNetSource, UnsafePickleError, load_scenario_pickle
 
 SHARED = Path(os.environ.get("RETROSPECT_SHARED_DATA", Path(__file__).resolve().parents[1].parent / "shared" / "data"))
 NUSCENES_SPEC = RolloutSpec(history=4, future=12, steps=7, stride=1)

@@ -15,13 +15,10 @@ Layout: the official ``<root>/{train,val}/data/*.csv`` (``split_dirs``), or one 
 
 from __future__ import annotations
 
-import hashlib
 import logging
-import zlib
 from collections import Counter
 from collections.abc import Iterator
 from dataclasses import dataclass
-from enum import Enum
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +28,23 @@ from omegaconf import MISSING
 from retrospect.data.rollout import DiscardCounter, RolloutSample, RolloutSpec, build_rollout
 from retrospect.data.scenario import AgentType, LaneMap, Scenario
 from retrospect.data.sources.argoverse1_map import CityLaneMap, city_map_path, load_vector_map
+from retrospect.data.sources.common import (
+    CSV_READ_ERRORS,
+    BadFileError,
+    BadInputPolicy,
+    BadRecordError,
+    CorruptFileError,
+    MissingColumnError,
+    UnknownSplitError,
+    existing_folder,
+    file_signature,
+    files_digest,
+    finite_velocities,
+    holdout_indices,
+    motion_headings,
+    natural_key,
+    numeric_column,
+)
 from retrospect.errors import DataSourceError, NoScenariosError
 
 log = logging.getLogger(__name__)
@@ -41,31 +55,14 @@ OBJECT_TYPES = ("AGENT", "AV", "OTHERS")
 DEFAULT_SIZE = (4.5, 2.0)
 
 
+# A sequence CSV that cannot be parsed raises the shared CorruptFileError, one that lacks a column of the official
+# schema MissingColumnError (both from .common); like BadSequenceError they carry a ``reason`` for the skip count.
 class Argoverse1DataError(DataSourceError):
     """Bad Argoverse 1 input."""
 
 
-class MissingColumnError(Argoverse1DataError):
-    """A sequence CSV lacks a column of the official schema."""
-
-
-class CorruptFileError(Argoverse1DataError):
-    """A sequence CSV cannot be parsed."""
-
-
-class BadSequenceError(Argoverse1DataError):
+class BadSequenceError(Argoverse1DataError, BadRecordError):
     """A row or the structure of a sequence is invalid (NaN, absurd coordinate, jump, AGENT count, city)."""
-
-
-class UnknownSplitError(DataSourceError):
-    """A split name the source does not provide."""
-
-
-class BadInputPolicy(str, Enum):
-    """What to do with bad input: raise a named error, or drop it and count it in the discards by reason."""
-
-    error = "error"
-    skip = "skip"
 
 
 @dataclass
@@ -131,9 +128,9 @@ class Argoverse1Source:
         max_coordinate: float = 1.0e6,
         max_jump: float = 50.0,
     ) -> None:
-        self.root = Path(root).expanduser().resolve()
-        if not self.root.is_dir():
-            raise DataSourceError(f"Argoverse 1 root {self.root} is not a folder; set data.source.root")
+        self.root = existing_folder(
+            root, lambda folder: DataSourceError(f"Argoverse 1 root {folder} is not a folder; set data.source.root")
+        )
         if not dt > 0 or not max_gap > 0 or heading_lag < 1:
             raise DataSourceError(
                 f"need dt > 0, max_gap > 0, heading_lag >= 1 (got {dt}, {max_gap}, {heading_lag})"
@@ -165,9 +162,7 @@ class Argoverse1Source:
     @staticmethod
     def _csvs(folder: Path) -> list[Path]:
         # Natural order (2.csv before 10.csv) so "the first N" reads as expected.
-        return sorted(
-            folder.glob("*.csv"), key=lambda p: (0, int(p.stem), "") if p.stem.isdigit() else (1, 0, p.stem)
-        )
+        return sorted(folder.glob("*.csv"), key=lambda p: natural_key(p.stem))
 
     def _assign_splits(self) -> dict[str, list[Path]]:
         if self.split_dirs is not None:
@@ -186,11 +181,7 @@ class Argoverse1Source:
                 nested = sorted({p.parent for p in self.root.glob("*/*.csv")})
                 if len(nested) == 1:  # the sample's layout: <root>/data/*.csv
                     files = self._csvs(nested[0])
-            n = len(files)
-            n_val = round(self.val_fraction * n)
-            if 0 < self.val_fraction < 1 and n >= 2:
-                n_val = min(max(n_val, 1), n - 1)
-            val = set(np.random.default_rng(self.split_seed).permutation(n)[:n_val].tolist())
+            val = holdout_indices(len(files), self.val_fraction, self.split_seed)
             out = {
                 "train": [f for i, f in enumerate(files) if i not in val],
                 "val": [f for i, f in enumerate(files) if i in val],
@@ -253,7 +244,7 @@ class Argoverse1Source:
         stats = Counter() if stats is None else stats
         try:
             seq = self._read(path)
-        except Argoverse1DataError as err:
+        except (Argoverse1DataError, BadFileError) as err:
             if self.on_bad_sequence is BadInputPolicy.error:
                 raise
             log.warning("skipping %s (on_bad_sequence=skip): %s", path, err)
@@ -330,9 +321,7 @@ class Argoverse1Source:
     def _read(self, path: Path) -> _Sequence:
         """Read and check one sequence; a named error says file, CSV line and what is wrong."""
 
-        def bad(
-            reason: str, msg: str, cls: type[Argoverse1DataError] = BadSequenceError
-        ) -> Argoverse1DataError:
+        def bad(reason: str, msg: str, cls: type[DataSourceError] = BadSequenceError) -> DataSourceError:
             err = cls(
                 f"{path}: {msg}; fix the file or set data.source.on_bad_sequence=skip (counted by reason)"
             )
@@ -343,14 +332,7 @@ class Argoverse1Source:
             df = pd.read_csv(
                 path, dtype={"TRACK_ID": str, "OBJECT_TYPE": str, "CITY_NAME": str}, skip_blank_lines=False
             )
-        except (
-            EOFError,
-            OSError,
-            zlib.error,
-            UnicodeDecodeError,
-            pd.errors.ParserError,
-            pd.errors.EmptyDataError,
-        ) as e:
+        except CSV_READ_ERRORS as e:
             raise bad(
                 "corrupt_file", f"cannot be parsed as CSV ({type(e).__name__}: {e})", CorruptFileError
             ) from e
@@ -362,8 +344,7 @@ class Argoverse1Source:
             raise bad("empty", "has a header but no rows")
         vals = {}
         for c in ("TIMESTAMP", "X", "Y"):
-            col = df[c] if pd.api.types.is_numeric_dtype(df[c]) else pd.to_numeric(df[c], errors="coerce")
-            vals[c] = col.to_numpy(np.float64)
+            vals[c] = numeric_column(df, c)
         checks = [
             ("missing_value", lambda: ~np.isfinite(vals["TIMESTAMP"]), "TIMESTAMP"),
             ("missing_value", lambda: ~np.isfinite(vals["X"]), "X"),
@@ -434,22 +415,13 @@ class Argoverse1Source:
 
     # ---------------------------------------------------------------------------------------- cache key
     def fingerprint(self) -> dict:
-        def digest(files: list[Path]) -> str:
-            h = hashlib.sha256()
-            for p in files:
-                st = p.stat()
-                h.update(f"{p.name}:{st.st_size}:{st.st_mtime_ns};".encode())
-            return h.hexdigest()
-
         maps = None
         if self.map_dir is not None:
-            maps = sorted(
-                [p.name, p.stat().st_size, p.stat().st_mtime_ns] for p in self.map_dir.glob("*.xml")
-            )
+            maps = [file_signature(p) for p in sorted(self.map_dir.glob("*.xml"))]
         return {
             "source": "argoverse1",
             "root": str(self.root),
-            "splits": {s: {"count": len(f), "files": digest(f)} for s, f in self._split_files.items()},
+            "splits": {s: {"count": len(f), "files": files_digest(f)} for s, f in self._split_files.items()},
             "map_dir": str(self.map_dir) if self.map_dir else None,
             "maps": maps,
             "settings": {
@@ -462,39 +434,3 @@ class Argoverse1Source:
             },
         }  # fmt: skip
 
-
-# ------------------------------------------------------------------------------------------------ kinematics
-def motion_headings(pos: np.ndarray, valid: np.ndarray, lag: int, min_displacement: float) -> np.ndarray:
-    """Heading (A, T) from the displacement over the last ``lag`` steps (fewer at a track's start), causal.
-
-    Where an agent moved less than ``min_displacement`` the previous heading is kept; before its first informative
-    displacement it is 0 (unknown, world x-axis) rather than borrowed from later motion, which would leak the
-    future into the rollout frame of a target that starts stationary.
-    """
-    a, t = valid.shape
-    disp = np.zeros((a, t, 2))
-    have = np.zeros((a, t), bool)
-    for off in range(lag, 0, -1):  # the longest available look-back wins
-        cand = valid[:, off:] & valid[:, :-off] & ~have[:, off:]
-        d = pos[:, off:] - pos[:, :-off]
-        disp[:, off:][cand] = d[cand]
-        have[:, off:] |= cand
-    informative = have & (np.linalg.norm(disp, axis=-1) >= min_displacement)
-    h = np.where(informative, np.arctan2(disp[..., 1], disp[..., 0]), 0.0)
-    # Forward fill: each step takes the heading of the latest informative step at or before it (0 if none).
-    last = np.maximum.accumulate(np.where(informative, np.arange(t)[None], -1), axis=1)
-    h = np.where(last >= 0, np.take_along_axis(h, np.maximum(last, 0), axis=1), 0.0)
-    return np.where(valid, h, 0.0)
-
-
-def finite_velocities(pos: np.ndarray, valid: np.ndarray, dt: float) -> np.ndarray:
-    """Velocity (A, T, 2): backward differences; the first point of a track (or after a hole) looks one step ahead."""
-    vel = np.zeros_like(pos)
-    back = valid[:, 1:] & valid[:, :-1]
-    d = (pos[:, 1:] - pos[:, :-1]) / dt
-    vel[:, 1:][back] = d[back]
-    start = valid.copy()
-    start[:, 1:] &= ~valid[:, :-1]
-    fwd = start[:, :-1] & valid[:, 1:]
-    vel[:, :-1][fwd] = d[fwd]
-    return np.where(valid[..., None], vel, 0.0)

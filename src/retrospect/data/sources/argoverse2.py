@@ -36,22 +36,30 @@ from typing import Any
 import numpy as np
 from omegaconf import MISSING
 
-from retrospect.data.rollout import DiscardCounter, RolloutSample, RolloutSpec, cut_rollouts
+from retrospect.data.rollout import DiscardCounter, RolloutSample, RolloutSpec
 from retrospect.data.scenario import AgentType, LaneMap, Recording
-from retrospect.data.sources.scenarionet import (
+from retrospect.data.sources.common import (
     BAD_POLICIES,
     BadFileError,
     BadPolicy,
     BadRecordError,
+    CorruptFileError,
+    MissingColumnError,
     MissingExtraError,
     SplitError,
     assign_splits,
     check_choice,
+    check_split,
     coordinate_problem,
+    cut_loaded,
+    existing_folder,
     file_signature,
     finite_difference_velocity,
     first_bad_step,
     lane_turn_direction,
+    lanes_from_lists,
+    targets_by_type,
+    whole_multiple,
 )
 from retrospect.errors import DataSourceError
 
@@ -166,17 +174,15 @@ class Argoverse2Source:
         on_bad_file: str = "error",
         max_abs_coordinate: float = 1.0e6,
     ) -> None:
-        self.root = Path(root).expanduser().resolve()
-        if not self.root.is_dir():
-            raise BadFileError(
-                f"Argoverse 2 root {self.root} does not exist or is not a folder; set data.source.root to the "
-                "motion_forecasting (or sensor) folder of the data set"
-            )
+        self.root = existing_folder(root, lambda folder: BadFileError(
+            f"Argoverse 2 root {folder} does not exist or is not a folder; set data.source.root to the "
+            "motion_forecasting (or sensor) folder of the data set"
+        ))
         self.format = check_choice("format", format, ("forecasting", "sensor"))
-        ratio = float(dt) / SOURCE_DT
-        self.k = round(ratio)
-        if self.k < 1 or abs(ratio - self.k) > 1e-6:
+        k = whole_multiple(float(dt), SOURCE_DT)
+        if k is None:
             raise DataSourceError(f"data.source.dt={dt} must be a whole multiple of Argoverse 2's step {SOURCE_DT} s")
+        self.k = k
         if not 0 <= int(phase) < self.k:
             raise DataSourceError(f"data.source.phase={phase} must be in 0..{self.k - 1} for dt={dt}")
         self.dt = float(dt)
@@ -214,8 +220,7 @@ class Argoverse2Source:
 
     def items(self, split: str) -> list[Path]:
         """Scenario folders (forecasting) or log folders (sensor) of ``split``, sorted by id."""
-        if split not in self.split_dirs:
-            raise SplitError(f"unknown split {split!r}; this Argoverse 2 source has splits {self.splits}")
+        check_split(split, self.splits, "Argoverse 2")
         if split in self._items:
             return self._items[split]
         folder = (self.root / self.split_dirs[split]).resolve()
@@ -274,18 +279,10 @@ class Argoverse2Source:
         ``self.stats`` is reset when the iteration starts and then counts non-discard events of this split.
         """
         self.stats.clear()
-        bad_file = BadPolicy(self.on_bad_file, discards, "bad_file")
-        for item in self.items(split):
-            try:
-                recording, targets = self.load_recording(item, discards)
-            except BadFileError as e:
-                bad_file(e, "unreadable")
-                continue
-            if not targets:
-                discards["no_target_in_scenario"] += 1
-                continue
-            yield from cut_rollouts(recording, spec, discards, hop=self.hop, targets=targets,
-                                    min_target_displacement=self.min_target_displacement)
+        yield from cut_loaded(
+            self.items(split), lambda item: self.load_recording(item, discards), spec, discards,
+            on_bad_file=self.on_bad_file, hop=self.hop, min_target_displacement=self.min_target_displacement,
+        )  # fmt: skip
 
     def load_recording(self, item: Path, discards: DiscardCounter | None = None) -> tuple[Recording, list[int]]:
         """One scenario/log folder -> (Recording on the profile's grid, target agent indices)."""
@@ -314,13 +311,13 @@ class Argoverse2Source:
             try:
                 frame = pd.read_parquet(path)
             except Exception as e:
-                raise BadFileError(
+                raise CorruptFileError(
                     f"{path}: not a readable parquet file ({type(e).__name__}: {e}); it is truncated or corrupt: "
                     "re-download the scenario"
                 ) from e
             missing = [c for c in FORECASTING_COLUMNS if c not in frame.columns]
             if missing:
-                raise BadFileError(
+                raise MissingColumnError(
                     f"{path}: missing column(s) {missing} of the AV2 scenario schema (has {list(frame.columns)})"
                 ) from first
             if frame.empty:
@@ -558,18 +555,16 @@ class Argoverse2Source:
         try:
             frame = self._api()["read_feather"](path)
         except Exception as e:  # pyarrow raises ArrowInvalid/OSError on truncated files
-            raise BadFileError(
+            raise CorruptFileError(
                 f"{path}: not a readable feather file ({type(e).__name__}: {e}); it is truncated or corrupt"
             ) from e
         missing = [c for c in columns if c not in frame.columns]
         if missing:
-            raise BadFileError(f"{path}: missing column(s) {missing} (has {list(frame.columns)})")
+            raise MissingColumnError(f"{path}: missing column(s) {missing} (has {list(frame.columns)})")
         return frame
 
     def _by_type(self, rec: Recording) -> list[int]:
-        allowed = {int(AgentType.VEHICLE)} if self.targets == "vehicles" else {
-            int(AgentType.VEHICLE), int(AgentType.PEDESTRIAN), int(AgentType.CYCLIST)}
-        return [i for i in range(rec.num_agents) if int(rec.types[i]) in allowed]
+        return targets_by_type(rec.types, vehicles_only=self.targets == "vehicles")
 
     # ---- map ------------------------------------------------------------------------------------------------
 
@@ -595,6 +590,4 @@ class Argoverse2Source:
             lines.append(line)
             attrs.append([float(seg.is_intersection), 0.0, float(lane_turn_direction(line))])
             ids.append(str(lane_id))
-        if not lines:
-            return LaneMap.empty()
-        return LaneMap(lines, np.asarray(attrs, np.float32), ids)
+        return lanes_from_lists(lines, attrs, ids)

@@ -19,7 +19,6 @@ import re
 import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass, field
-from enum import Enum
 from pathlib import Path
 
 import numpy as np
@@ -27,26 +26,38 @@ import pandas as pd
 from omegaconf import MISSING
 
 from retrospect.data.rollout import DiscardCounter, RolloutSample, RolloutSpec, cut_rollouts
-from retrospect.data.scenario import LANE_ATTRIBUTES, AgentType, LaneMap, Recording
+from retrospect.data.scenario import AgentType, LaneMap, Recording
+from retrospect.data.sources.common import (
+    CSV_READ_ERRORS,
+    BadInputPolicy,
+    BadRecordError,
+    CorruptFileError,
+    MissingColumnError,
+    MissingExtraError,
+    UnknownSplitError,
+    existing_folder,
+    file_signature,
+    held_headings,
+    holdout_indices,
+    lanes_from_lists,
+    natural_key,
+    numeric_column,
+    targets_by_type,
+    whole_multiple,
+)
 from retrospect.errors import DataSourceError, NoScenariosError
 
 log = logging.getLogger(__name__)
 
 
 # --------------------------------------------------------------------------------------------------- errors
+# A track file that cannot be read at all (truncated gzip, CSV parse error, wrong encoding) raises the shared
+# CorruptFileError, one that lacks a column of the official schema MissingColumnError (both from .common).
 class InteractionDataError(DataSourceError):
     """Bad INTERACTION input (a track file or a map)."""
 
 
-class MissingColumnError(InteractionDataError):
-    """A track file lacks a column of the official schema."""
-
-
-class CorruptFileError(InteractionDataError):
-    """A track file cannot be read at all (truncated gzip, CSV parse error, wrong encoding)."""
-
-
-class BadTrackError(InteractionDataError):
+class BadTrackError(InteractionDataError, BadRecordError):
     """A row of a track file is invalid (missing value, absurd coordinate, jump, duplicate frame, ...)."""
 
 
@@ -62,15 +73,8 @@ class MapLoadError(InteractionDataError):
     """lanelet2 could not read a map, or is not installed."""
 
 
-class UnknownSplitError(DataSourceError):
-    """A split name the source does not provide."""
-
-
-class BadInputPolicy(str, Enum):
-    """What to do with bad input: raise a named error, or drop it and count it in the discards by reason."""
-
-    error = "error"
-    skip = "skip"
+class Lanelet2MissingError(MapLoadError, MissingExtraError):
+    """The optional lanelet2 package (extra ``retrospect[interaction]``) is not installed."""
 
 
 # --------------------------------------------------------------------------------------------------- schema
@@ -208,13 +212,11 @@ class InteractionSource:
         max_coordinate: float = 1.0e6,
         max_jump: float = 50.0,
     ) -> None:
-        self.root = Path(root).expanduser().resolve()
+        self.root = existing_folder(root, lambda folder: DataSourceError(
+            f"INTERACTION root {folder} is not a folder; set data.source.root to the folder holding "
+            "<location>/vehicle_tracks_XXX.csv[.gz] (the release's recorded_trackfiles)"
+        ))
         self.map_dir = Path(map_dir).expanduser().resolve()
-        if not self.root.is_dir():
-            raise DataSourceError(
-                f"INTERACTION root {self.root} is not a folder; set data.source.root to the folder holding "
-                "<location>/vehicle_tracks_XXX.csv[.gz] (the release's recorded_trackfiles)"
-            )
         if not dt > 0:
             raise DataSourceError(f"data.source.dt must be positive, got {dt}")
         if hop < 1:
@@ -299,16 +301,10 @@ class InteractionSource:
             val = {name for name in self._read_val_list(self.val_list)}
         else:
             for loc, recs in sorted(by_loc.items()):
-                n = len(recs)
-                n_val = round(self.val_fraction * n)
-                if 0 < self.val_fraction < 1 and n >= 2:
-                    n_val = min(
-                        max(n_val, 1), n - 1
-                    )  # both splits see every location when it has 2+ recordings
-                # Seed per location from a stable hash (not Python's salted hash()), so adding a location
-                # does not reshuffle the others.
-                rng = np.random.default_rng([self.split_seed, zlib.crc32(loc.encode())])
-                val |= {recs[i].name for i in rng.permutation(n)[:n_val]}
+                # Both splits see every location that has 2+ recordings. Seed per location from a stable hash
+                # (not Python's salted hash()), so adding a location does not reshuffle the others.
+                held = holdout_indices(len(recs), self.val_fraction, [self.split_seed, zlib.crc32(loc.encode())])
+                val |= {recs[i].name for i in held}
         out = {
             "train": [r for r in recordings if r.name not in val],
             "val": [r for r in recordings if r.name in val],
@@ -367,7 +363,7 @@ class InteractionSource:
             recording = self.load_recording(rec_file, discards)
             if recording is None:
                 continue
-            targets = [i for i in range(recording.num_agents) if recording.types[i] == AgentType.VEHICLE]
+            targets = targets_by_type(recording.types, vehicles_only=True)
             yield from cut_rollouts(
                 recording, spec, discards, hop=self.hop, targets=targets,
                 min_target_displacement=self.min_target_displacement,
@@ -409,14 +405,7 @@ class InteractionSource:
         try:
             # skip_blank_lines=False keeps pandas row i on CSV line i + 2, so errors can cite the line.
             df = pd.read_csv(path, dtype={"track_id": str, "agent_type": str}, skip_blank_lines=False)
-        except (
-            EOFError,
-            OSError,
-            zlib.error,
-            UnicodeDecodeError,
-            pd.errors.ParserError,
-            pd.errors.EmptyDataError,
-        ) as e:
+        except CSV_READ_ERRORS as e:
             raise CorruptFileError(
                 f"{path}: cannot be read as a CSV track file ({type(e).__name__}: {e}); the file is probably "
                 "truncated or corrupt: re-extract it from the INTERACTION release, or set "
@@ -439,8 +428,7 @@ class InteractionSource:
         numeric = [c for c in columns if c not in ("track_id", "agent_type")]
         values = {}
         for c in numeric:
-            col = df[c] if pd.api.types.is_numeric_dtype(df[c]) else pd.to_numeric(df[c], errors="coerce")
-            values[c] = col.to_numpy(np.float64)
+            values[c] = numeric_column(df, c)
             checks.flag(~np.isfinite(values[c]), "missing_value", c)
         agent = df["agent_type"].str.strip()
         checks.flag(agent.isna().to_numpy(), "missing_value", "agent_type")
@@ -508,13 +496,13 @@ class InteractionSource:
             )
         offset = float(np.median(t - f * period))
         checks.flag(np.abs(ts - (frame * period + offset)) > 1.0, "timestamp_mismatch", "timestamp_ms")
-        ratio = self.dt * 1000.0 / period
-        if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+        k = whole_multiple(self.dt * 1000.0, period)
+        if k is None:
             raise DataSourceError(
                 f"{path}: frames are {period:g} ms apart, so data.source.dt={self.dt} s is not a whole number of "
                 f"frames; use a multiple of {period / 1000:g} s"
             )
-        return round(ratio)
+        return k
 
     def _check_jumps(self, tid: np.ndarray, frame: np.ndarray, x: np.ndarray, y: np.ndarray, ok: np.ndarray,
                      checks: _Checks) -> None:  # fmt: skip
@@ -584,7 +572,7 @@ class InteractionSource:
 
     @staticmethod
     def _agent_arrays(table: pd.DataFrame, is_vehicle: bool, f0: int, k: int, num_steps: int) -> dict:
-        ids = sorted(table["track_id"].unique(), key=lambda s: (0, int(s), "") if s.isdigit() else (1, 0, s))
+        ids = sorted(table["track_id"].unique(), key=natural_key)
         a_idx = pd.Categorical(table["track_id"], categories=ids).codes.astype(np.int64)
         t_idx = (table["frame_id"].to_numpy().astype(np.int64) - f0) // k
         n = len(ids)
@@ -603,10 +591,8 @@ class InteractionSource:
             sizes = first[["length", "width"]].to_numpy(np.float32)
         else:
             # No heading column: direction of the velocity; below walking noise keep the previous heading.
-            h = np.where(valid & (np.linalg.norm(vel, axis=-1) >= PEDESTRIAN_MIN_SPEED),
-                         np.arctan2(vel[..., 1], vel[..., 0]), np.nan)  # fmt: skip
-            h = pd.DataFrame(h).ffill(axis=1).fillna(0.0).to_numpy(np.float32)
-            yaw = np.where(valid, h, 0.0).astype(np.float32)
+            moving = valid & (np.linalg.norm(vel, axis=-1) >= PEDESTRIAN_MIN_SPEED)
+            yaw = held_headings(vel, moving, valid).astype(np.float32)
             sizes = np.tile(np.asarray(PEDESTRIAN_SIZE, np.float32), (n, 1))
         return {
             "positions": pos, "velocities": vel, "headings": yaw, "valid": valid, "sizes": sizes,
@@ -634,11 +620,8 @@ class InteractionSource:
 
     # ---------------------------------------------------------------------------------------- cache key
     def fingerprint(self) -> dict:
-        def stat(p: Path | None) -> list | None:
-            if p is None:
-                return None
-            s = p.stat()
-            return [str(p), s.st_size, s.st_mtime_ns]
+        def stat(p: Path | None) -> dict | None:
+            return None if p is None else file_signature(p)
 
         maps = sorted({r.location for r in self._recordings})
         return {
@@ -687,7 +670,7 @@ def load_lanelet_lanes(path: Path) -> LaneMap:
         import lanelet2
         from lanelet2.projection import UtmProjector
     except ImportError as e:  # optional dependency (extra "interaction")
-        raise MapLoadError(
+        raise Lanelet2MissingError(
             f"reading {path} needs the lanelet2 package: pip install lanelet2 (or pip install retrospect[interaction])"
         ) from e
     try:
@@ -723,6 +706,6 @@ def load_lanelet_lanes(path: Path) -> LaneMap:
         log.warning(
             "%s: %d lanelet(s) with a degenerate centerline (< 2 finite points) are not lanes", path, skipped
         )
-    lanes = LaneMap(lines, np.asarray(attrs, np.float32).reshape(-1, len(LANE_ATTRIBUTES)), ids)
+    lanes = lanes_from_lists(lines, attrs, ids)
     lanes.validate(str(path))
     return lanes

@@ -47,19 +47,22 @@ from omegaconf import MISSING
 
 from retrospect.data.rollout import DiscardCounter, RolloutSample, RolloutSpec, build_rollout
 from retrospect.data.scenario import AgentType, LaneMap, Scenario
-from retrospect.data.sources.scenarionet import (
+from retrospect.data.sources.common import (
     BAD_POLICIES,
     BadFileError,
     BadPolicy,
     BadRecordError,
+    CorruptFileError,
     LaneIndex,
     MissingExtraError,
     SplitError,
     check_choice,
+    check_split,
     coordinate_problem,
     file_signature,
     lane_crop_radius,
     lane_turn_direction,
+    lanes_from_lists,
 )
 from retrospect.errors import DataSourceError
 
@@ -235,7 +238,7 @@ class NuScenesSource:
         try:
             return json.loads(path.read_text())
         except (OSError, ValueError) as e:
-            raise BadFileError(f"{path}: unreadable JSON ({type(e).__name__}: {e}); re-download it") from e
+            raise CorruptFileError(f"{path}: unreadable JSON ({type(e).__name__}: {e}); re-download it") from e
 
     def _check_files(self) -> list[str]:
         """Check everything the devkit will open; return the locations of the logs."""
@@ -309,8 +312,7 @@ class NuScenesSource:
 
     def tokens(self, split: str) -> list[str]:
         """The challenge split's ``"<instance>_<sample>"`` tokens, in the devkit's order."""
-        if split not in self.challenge_splits:
-            raise SplitError(f"unknown split {split!r}; this nuScenes source has splits {self.splits}")
+        check_split(split, self.splits, "nuScenes")
         self._load()
         assert self._devkit is not None
         return list(self._devkit["get_prediction_challenge_split"](self.challenge_splits[split], str(self.dataroot)))
@@ -339,7 +341,7 @@ class NuScenesSource:
                 lines.append(pts)
                 attrs.append([float(t in connectors), 0.0, float(lane_turn_direction(pts))])
                 ids.append(t)
-            lanes = LaneMap(lines, np.asarray(attrs, np.float32).reshape(-1, 3), ids)
+            lanes = lanes_from_lists(lines, attrs, ids)
             result = (lanes, LaneIndex(lanes))
         self._lanes[location] = result
         return result

@@ -17,16 +17,12 @@ The recording is resampled to the profile's ``dt`` by taking every k-th source s
 linearly interpolated 2 Hz keyframes at 10 Hz: k = 5, ``phase`` 0 keeps exactly the original annotations).
 Rollouts are cut with ``cut_rollouts`` for the chosen targets. Splits are assigned per scenario file, from explicit
 lists first, then by a stable hash of the scenario id into ``split_fractions`` (deterministic, order independent).
-
-This module also holds small helpers shared by the real-data adapters (nuScenes, Argoverse 2): split assignment,
-the bad-record policy, coordinate checks, lane turn direction from geometry, and file fingerprints.
+The helpers shared with the other real-data adapters live in ``retrospect.data.sources.common``.
 """
 
 from __future__ import annotations
 
-import hashlib
 import logging
-import math
 import pickle
 from collections import Counter
 from collections.abc import Iterator
@@ -37,232 +33,39 @@ from typing import Any
 import numpy as np
 from omegaconf import MISSING
 
-from retrospect.data.lanes import resample_polyline
-from retrospect.data.rollout import DiscardCounter, RolloutSample, RolloutSpec, cut_rollouts
-from retrospect.data.scenario import LANE_ATTRIBUTES, AgentType, LaneMap, Recording
+from retrospect.data.rollout import DiscardCounter, RolloutSample, RolloutSpec
+from retrospect.data.scenario import AgentType, LaneMap, Recording
+from retrospect.data.sources.common import (
+    BAD_POLICIES,
+    BadFileError,
+    BadPolicy,
+    BadRecordError,
+    CorruptFileError,
+    MissingColumnError,
+    SplitError,
+    assign_splits,
+    check_choice,
+    check_split,
+    coordinate_problem,
+    crop_lanes,
+    cut_loaded,
+    existing_folder,
+    file_signature,
+    finite_difference_velocity,
+    first_bad_step,
+    lane_crop_radius,
+    lane_turn_direction,
+    lanes_from_lists,
+    targets_by_type,
+    whole_multiple,
+)
 from retrospect.errors import DataSourceError
 
 log = logging.getLogger(__name__)
 
-# --------------------------------------------------------------------------------------------------------------
-# Errors
-# --------------------------------------------------------------------------------------------------------------
-
-
-class BadRecordError(DataSourceError):
-    """A record (track, row, annotation, map feature) of a data file is malformed; names file and key/row."""
-
-
-class BadFileError(DataSourceError):
-    """A data file is missing, truncated, corrupt or lacks a mandatory key/column; names the file."""
-
 
 class UnsafePickleError(BadFileError):
     """A pickle asks for a global outside the allow-list; it was not loaded."""
-
-
-class SplitError(DataSourceError):
-    """A split is unknown, or split lists name scenarios that do not exist."""
-
-
-class MissingExtraError(DataSourceError, ImportError):
-    """An optional dependency of a source (an extra such as ``retrospect[nuscenes]``) is not installed."""
-
-
-# --------------------------------------------------------------------------------------------------------------
-# Shared helpers (used by the nuScenes and Argoverse 2 adapters too)
-# --------------------------------------------------------------------------------------------------------------
-
-BAD_POLICIES = ("error", "skip")
-
-
-def check_choice(name: str, value: str, allowed: tuple[str, ...]) -> str:
-    if value not in allowed:
-        raise DataSourceError(f"data.source.{name}={value!r} is not one of {allowed}; set it to one of them")
-    return value
-
-
-class BadPolicy:
-    """Applies ``on_bad_*: error|skip``: raise the error, or count it under ``<prefix>:<reason>`` and go on."""
-
-    def __init__(self, policy: str, discards: DiscardCounter, prefix: str) -> None:
-        self.skip = policy == "skip"
-        self.discards = discards
-        self.prefix = prefix
-
-    def __call__(self, error: DataSourceError, reason: str) -> None:
-        if not self.skip:
-            raise error
-        self.discards[f"{self.prefix}:{reason}"] += 1
-        log.debug("skipped (%s): %s", reason, error)
-
-
-def coordinate_problem(values: np.ndarray, limit: float) -> str | None:
-    """'non_finite' or 'absurd_coordinate' when some value is NaN/inf or beyond ``limit`` metres, else None."""
-    if not np.isfinite(values).all():
-        return "non_finite"
-    if values.size and np.abs(values).max() > limit:
-        return "absurd_coordinate"
-    return None
-
-
-def first_bad_step(values: np.ndarray, valid: np.ndarray, limit: float) -> int:
-    """Index of the first valid row of ``values`` (T, ...) that is non-finite or beyond ``limit``."""
-    rows = values.reshape(values.shape[0], -1)
-    bad = (~np.isfinite(rows).all(1) | (np.abs(np.nan_to_num(rows)) > limit).any(1)) & valid
-    return int(np.argmax(bad)) if bad.any() else -1
-
-
-def stable_fraction(key: str) -> float:
-    """A number in [0, 1) that depends only on ``key`` (not on Python's hash seed)."""
-    return int(hashlib.sha1(key.encode()).hexdigest()[:13], 16) / 16**13
-
-
-def assign_splits(
-    ids: list[str], split_lists: dict[str, list[str]], split_fractions: dict[str, float], where: str
-) -> dict[str, str]:
-    """Map each scenario id to a split: explicit ``split_lists`` first, then ``split_fractions`` by stable hash.
-
-    Ids in no list and with no fractions configured are left out (not in the returned dict).
-    """
-    known = set(ids)
-    out: dict[str, str] = {}
-    for split, names in split_lists.items():
-        missing = sorted(set(names) - known)
-        if missing:
-            raise SplitError(
-                f"{where}: split_lists.{split} names scenarios that are not there: {missing[:5]}"
-                f"{' ...' if len(missing) > 5 else ''}; fix the ids (file stems / log ids) or the root"
-            )
-        for n in names:
-            if out.get(n, split) != split:
-                raise SplitError(f"{where}: scenario {n!r} is listed in both split {out[n]!r} and {split!r}")
-            out[n] = split
-    fractions = {k: float(v) for k, v in split_fractions.items() if float(v) > 0}
-    total = sum(fractions.values())
-    if fractions:
-        bounds = np.cumsum(list(fractions.values())) / total
-        names = list(fractions)
-        for i in ids:
-            if i not in out:
-                out[i] = names[min(int(np.searchsorted(bounds, stable_fraction(i), side="right")), len(names) - 1)]
-    return out
-
-
-def lane_turn_direction(line: np.ndarray, threshold_deg: float = 30.0) -> int:
-    """-1 right, 0 straight, 1 left: heading change between the first and last fifth of the centerline."""
-    seg = np.linalg.norm(np.diff(line, axis=0), axis=1)
-    if len(seg) == 0 or seg.sum() < 1e-3:
-        return 0
-    s = np.concatenate([[0.0], np.cumsum(seg)])
-    total = s[-1]
-
-    def point(at: float) -> np.ndarray:
-        return np.array([np.interp(at, s, line[:, 0]), np.interp(at, s, line[:, 1])])
-
-    a, b = point(0.2 * total) - point(0.0), point(total) - point(0.8 * total)
-    change = math.atan2(b[1], b[0]) - math.atan2(a[1], a[0])
-    change = (change + math.pi) % (2 * math.pi) - math.pi
-    if change > math.radians(threshold_deg):
-        return 1
-    if change < -math.radians(threshold_deg):
-        return -1
-    return 0
-
-
-def crop_lanes(lanes: LaneMap, points: np.ndarray, radius: float) -> LaneMap:
-    """Keep the lanes that pass within about ``radius`` of some of ``points`` (M, 2).
-
-    Conservative grid test (cells of size ``radius``, 3x3 neighbourhood): every lane within ``radius`` is kept, a
-    few slightly farther ones may be too (``build_rollout`` selects exactly per step afterwards).
-    """
-    if len(lanes) == 0:
-        return lanes
-    if len(points) == 0:
-        return LaneMap.empty()
-    cell = max(float(radius), 1.0)
-
-    def keys(cells: np.ndarray) -> np.ndarray:
-        return cells[:, 0].astype(np.int64) * 4_000_037 + cells[:, 1].astype(np.int64)
-
-    occupied = np.unique(np.floor(points / cell).astype(np.int64), axis=0)
-    offsets = np.array([(i, j) for i in (-1, 0, 1) for j in (-1, 0, 1)], np.int64)
-    near = np.unique(keys((occupied[:, None, :] + offsets[None]).reshape(-1, 2)))
-    keep = []
-    for i, line in enumerate(lanes.centerlines):
-        dense = resample_polyline(np.asarray(line, np.float64), cell / 2)  # long straight lanes have few vertices
-        if np.isin(keys(np.floor(dense / cell).astype(np.int64)), near).any():
-            keep.append(i)
-    return LaneMap(
-        [lanes.centerlines[i] for i in keep],
-        lanes.attributes[keep].astype(np.float32).reshape(len(keep), len(LANE_ATTRIBUTES)),
-        [lanes.ids[i] for i in keep],
-    )
-
-
-class LaneIndex:
-    """All lanes of a large map (a city, a nuScenes location) with their points densified once, for fast exact
-    "lanes within radius of these few points" queries (like the devkits' lanes-in-radius helpers)."""
-
-    def __init__(self, lanes: LaneMap, spacing: float = 2.0) -> None:
-        self.lanes = lanes
-        dense = [resample_polyline(np.asarray(line, np.float64), spacing) for line in lanes.centerlines]
-        self.points = np.concatenate(dense) if dense else np.zeros((0, 2))
-        self.owner = np.concatenate([np.full(len(d), i) for i, d in enumerate(dense)]) if dense else np.zeros(0, int)
-        self.spacing = spacing
-
-    def near(self, query: np.ndarray, radius: float) -> LaneMap:
-        """Lanes with a (densified) point within ``radius`` (+ half the spacing) of one of ``query`` (M, 2)."""
-        if len(self.points) == 0 or len(query) == 0:
-            return LaneMap.empty()
-        r = radius + self.spacing / 2
-        lo, hi = query.min(0) - r, query.max(0) + r
-        cand = np.flatnonzero(((self.points >= lo) & (self.points <= hi)).all(1))
-        if len(cand) == 0:
-            return LaneMap.empty()
-        d = np.linalg.norm(self.points[cand, None, :] - query[None], axis=-1).min(1)
-        keep = np.unique(self.owner[cand[d <= r]])
-        lanes = self.lanes
-        return LaneMap(
-            [lanes.centerlines[i] for i in keep],
-            lanes.attributes[keep].astype(np.float32).reshape(len(keep), len(LANE_ATTRIBUTES)),
-            [lanes.ids[i] for i in keep],
-        )
-
-
-def lane_crop_radius(spec: RolloutSpec) -> float:
-    """Radius around target positions within which a lane can matter to ``build_rollout`` (plus one segment)."""
-    return spec.lane_radius + spec.lane_points * spec.lane_spacing
-
-
-def file_signature(path: Path) -> dict:
-    st = path.stat()
-    return {"path": str(path), "size": st.st_size, "mtime_ns": st.st_mtime_ns}
-
-
-def finite_difference_velocity(positions: np.ndarray, valid: np.ndarray, times: np.ndarray) -> np.ndarray:
-    """Velocities (A, T, 2) from positions (A, T, 2): central differences where both neighbours are valid,
-    one-sided at track ends and gaps, zero for isolated points. ``times`` (T,) seconds."""
-    vel = np.zeros_like(positions, dtype=np.float64)
-    if positions.shape[1] < 2:
-        return vel
-    dt_fwd = np.diff(times)  # (T-1,)
-    fwd = np.diff(positions, axis=1) / dt_fwd[None, :, None]  # (A, T-1, 2)
-    ok_fwd = valid[:, 1:] & valid[:, :-1]
-    has_next = np.zeros_like(valid)
-    has_prev = np.zeros_like(valid)
-    has_next[:, :-1] = ok_fwd
-    has_prev[:, 1:] = ok_fwd
-    nxt = np.zeros_like(vel)
-    prv = np.zeros_like(vel)
-    nxt[:, :-1] = fwd
-    prv[:, 1:] = fwd
-    both = has_next & has_prev
-    vel[both] = (0.5 * (nxt + prv))[both]
-    vel[has_next & ~has_prev] = nxt[has_next & ~has_prev]
-    vel[has_prev & ~has_next] = prv[has_prev & ~has_next]
-    vel[~valid] = 0.0
-    return vel
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -342,7 +145,7 @@ def load_scenario_pickle(path: Path) -> dict:
         raise BadFileError(f"{path}: file not found") from e
     except (pickle.UnpicklingError, EOFError, ValueError, TypeError, AttributeError, IndexError, KeyError,
             OverflowError, MemoryError) as e:
-        raise BadFileError(
+        raise CorruptFileError(
             f"{path}: not a readable ScenarioNet pickle ({type(e).__name__}: {e}); the file is truncated or "
             "corrupt: re-download or re-convert it"
         ) from e
@@ -422,12 +225,10 @@ class ScenarioNetSource:
         on_bad_file: str = "error",
         max_abs_coordinate: float = 1.0e6,
     ) -> None:
-        self.root = Path(root).expanduser().resolve()
-        if not self.root.is_dir():
-            raise BadFileError(
-                f"ScenarioNet root {self.root} does not exist or is not a folder; set data.source.root to the folder "
-                "holding the converted *.pkl files"
-            )
+        self.root = existing_folder(root, lambda folder: BadFileError(
+            f"ScenarioNet root {folder} does not exist or is not a folder; set data.source.root to the folder "
+            "holding the converted *.pkl files"
+        ))
         if not dt > 0:
             raise DataSourceError(f"data.source.dt={dt} must be positive")
         if hop < 1:
@@ -500,8 +301,7 @@ class ScenarioNetSource:
         return out
 
     def files(self, split: str) -> list[Path]:
-        if split not in self.splits:
-            raise SplitError(f"unknown split {split!r}; this ScenarioNet source has splits {self.splits}")
+        check_split(split, self.splits, "ScenarioNet")
         return list(self._files.get(split, []))
 
     def fingerprint(self) -> dict:
@@ -531,22 +331,11 @@ class ScenarioNetSource:
         """
         files = self.files(split)
         self.stats.clear()
-        bad_file = BadPolicy(self.on_bad_file, discards, "bad_file")
-        for path in files:
-            try:
-                recording, targets = self.load_recording(path, discards, spec)
-            except UnsafePickleError:
-                raise  # never skipped: a refused global is a security problem the user must see
-            except BadFileError as e:
-                bad_file(e, "unreadable")
-                continue
-            if not targets:
-                discards["no_target_in_scenario"] += 1
-                continue
-            yield from cut_rollouts(
-                recording, spec, discards, hop=self.hop, targets=targets,
-                min_target_displacement=self.min_target_displacement,
-            )
+        yield from cut_loaded(
+            files, lambda path: self.load_recording(path, discards, spec), spec, discards,
+            on_bad_file=self.on_bad_file, hop=self.hop, min_target_displacement=self.min_target_displacement,
+            never_skip=(UnsafePickleError,),  # a refused global is a security problem the user must see
+        )  # fmt: skip
 
     def load_recording(
         self, path: Path, discards: DiscardCounter | None = None, spec: RolloutSpec | None = None
@@ -557,14 +346,13 @@ class ScenarioNetSource:
         data = load_scenario_pickle(path)
         for key in ("tracks", "metadata", "map_features"):
             if key not in data:
-                raise BadFileError(f"{path}: missing top-level key {key!r} (keys: {sorted(data)[:10]})")
+                raise MissingColumnError(f"{path}: missing top-level key {key!r} (keys: {sorted(data)[:10]})")
         meta = data["metadata"]
         if not isinstance(meta, dict) or not isinstance(data["tracks"], dict):
             raise BadFileError(f"{path}: 'metadata' and 'tracks' must be dicts")
         src_dt, n_src = self._source_timing(path, data)
-        ratio = self.dt / src_dt
-        k = round(ratio)
-        if k < 1 or abs(ratio - k) > 1e-3:
+        k = whole_multiple(self.dt, src_dt, tolerance=1e-3)
+        if k is None:
             raise BadFileError(
                 f"{path}: profile dt {self.dt} s is not a whole multiple of the source step {src_dt} s; "
                 f"choose data.dt as k * {src_dt}"
@@ -742,9 +530,7 @@ class ScenarioNetSource:
             lines.append(line)
             attrs.append([0.0, speed if np.isfinite(speed) else 0.0, float(lane_turn_direction(line))])
             ids.append(str(fid))
-        if not lines:
-            return LaneMap.empty()
-        return LaneMap(lines, np.asarray(attrs, np.float32), ids)
+        return lanes_from_lists(lines, attrs, ids)
 
     def _targets(self, path: Path, meta: dict, rec: Recording, sdc: str, discards: DiscardCounter) -> list[int]:
         index = {aid: i for i, aid in enumerate(rec.agent_ids)}
@@ -767,7 +553,5 @@ class ScenarioNetSource:
                     continue
                 out.append(index[tid])
             return out
-        allowed = {int(AgentType.VEHICLE)} if mode in ("auto", "vehicles") else {
-            int(AgentType.VEHICLE), int(AgentType.PEDESTRIAN), int(AgentType.CYCLIST)}
-        return [i for i, aid in enumerate(rec.agent_ids)
-                if int(rec.types[i]) in allowed and (self.sdc_as_target or aid != sdc)]
+        return [i for i in targets_by_type(rec.types, vehicles_only=mode in ("auto", "vehicles"))
+                if self.sdc_as_target or rec.agent_ids[i] != sdc]
