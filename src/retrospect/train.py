@@ -51,7 +51,8 @@ def build_datamodule(data_cfg: DictConfig | dict, agent_dropout: float = 0.0, ag
 
 def build_trainer(cfg: DictConfig, output_dir: str) -> L.Trainer:
     loggers = [instantiate(v) for v in (cfg.get("logger") or {}).values()]
-    callbacks = [instantiate(v) for v in (cfg.get("callbacks") or {}).values()]
+    callbacks = [instantiate(v) for v in (cfg.get("callbacks") or {}).values()
+                 if cfg.trainer.get("enable_progress_bar", True) or not v["_target_"].endswith("ProgressBar")]  # fmt: skip
     return instantiate(cfg.trainer, logger=loggers or False, callbacks=callbacks)
 
 

@@ -16,6 +16,8 @@ class LaneSegments:
     points: np.ndarray
     attributes: np.ndarray
     lane: np.ndarray
+    centers: np.ndarray | None = None  # (N, 2) bounding-box centre of each segment, for a cheap pre-filter
+    extents: np.ndarray | None = None  # (N,) largest distance of a segment point from its centre
 
     def __len__(self) -> int:
         return self.points.shape[0]
@@ -55,16 +57,19 @@ def segment_lanes(lanes: LaneMap, points_per_segment: int, spacing: float) -> La
         return LaneSegments(
             np.zeros((0, p, 2), np.float32), np.zeros((0, len(LANE_ATTRIBUTES)), np.float32), np.zeros(0, np.int32)
         )
-    return LaneSegments(
-        np.concatenate(pts).astype(np.float32), np.concatenate(attrs).astype(np.float32), np.concatenate(idx)
-    )
+    points = np.concatenate(pts).astype(np.float32)
+    centers = 0.5 * (points.min(1) + points.max(1))
+    extents = np.linalg.norm(points - centers[:, None], axis=-1).max(1)
+    return LaneSegments(points, np.concatenate(attrs).astype(np.float32), np.concatenate(idx), centers, extents)
 
 
 def nearest_segments(segments: LaneSegments, center: np.ndarray, radius: float, limit: int) -> np.ndarray:
     """Indices of at most ``limit`` segments with a point within ``radius`` of ``center``, nearest first."""
     if len(segments) == 0:
         return np.zeros(0, np.int64)
-    d = np.linalg.norm(segments.points - center[None, None, :], axis=-1).min(axis=1)
-    inside = np.flatnonzero(d <= radius)
-    order = inside[np.argsort(d[inside], kind="stable")]
-    return order[:limit]
+    candidates = np.arange(len(segments))
+    if segments.centers is not None:  # drop segments whose bounding circle lies entirely outside the radius
+        candidates = np.flatnonzero(np.linalg.norm(segments.centers - center, axis=-1) - segments.extents <= radius)
+    d = np.linalg.norm(segments.points[candidates] - center[None, None, :], axis=-1).min(axis=1)
+    inside = d <= radius
+    return candidates[inside][np.argsort(d[inside], kind="stable")][:limit]

@@ -112,7 +112,8 @@ def build_rollout(
         d = np.linalg.norm(pos[:, c] - pos[t, c][None], axis=-1)
         dist = np.minimum(dist, np.where(valid[:, c], d, np.inf))
     # Agents seen only in early history (no valid current step) are ranked by their closest approach in history.
-    d_any = np.where(valid & hist_mask[None], np.linalg.norm(pos - pos[t][None], axis=-1), np.inf).min(1)
+    both = valid & hist_mask[None] & valid[t][None]  # only steps where the target itself was observed
+    d_any = np.where(both, np.linalg.norm(pos - pos[t][None], axis=-1), np.inf).min(1)
     dist = np.minimum(dist, d_any)
     candidates = np.flatnonzero(seen & (dist <= spec.agent_radius))
     candidates = candidates[candidates != t]

@@ -298,7 +298,8 @@ class GlobalGraphRes(nn.Module):
 
 class ModeGRUDecoder(nn.Module):
     """K mode embeddings -> per-step Laplace parameters: a GRU(H, H) unrolled over F steps with the mode embedding
-    as input at every step and ``init`` as initial state; loc and scale heads (scale = ELU + 1 + min_scale)."""
+    as input at every step and ``init`` as initial state; loc and scale heads (scale = ELU + 1 + min_scale), loc as
+    the running sum of per-step displacements."""
 
     def __init__(self, hidden: int, future_len: int, min_scale: float = 1e-3) -> None:
         super().__init__()
@@ -317,7 +318,11 @@ class ModeGRUDecoder(nn.Module):
         out, _ = self.gru(seq, h0)
         out = out.reshape(n, k, self.future_len, h)
         scale = F.elu(self.scale(out), alpha=1.0) + 1.0 + self.min_scale
-        return out, self.loc(out), scale
+        # Per-step displacements, integrated: a trajectory 60 m long is 12 outputs of ~5 m rather than one output
+        # of 60 m, which the network reaches in a few CPU epochs instead of tens (the official code regresses
+        # positions directly and trains 50 epochs on 8 GPUs).
+        loc = torch.cumsum(self.loc(out), dim=-2)
+        return out, loc, scale
 
 
 def count_parameters(module: nn.Module) -> int:

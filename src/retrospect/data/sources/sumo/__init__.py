@@ -1,6 +1,8 @@
-"""SUMO traffic as the embedded default data source: random networks, heterogeneous hidden drivers, fcd -> rollouts.
+"""SUMO traffic as the embedded default data source: random networks, heterogeneous hidden drivers, fcd ->
+rollouts.
 
-Modules: ``network`` (netgenerate), ``demand`` (driver types, randomTrips), ``simulate`` (tool lookup, sumo runs,
+Modules: ``network`` (netgenerate), ``demand`` (driver types, randomTrips), ``simulate`` (tool lookup, sumo
+runs,
 fcd and net readers), ``source`` (the configured ``SumoSource``).
 """
 

@@ -1,8 +1,11 @@
 """Traffic demand: a distribution of heterogeneous drivers and random trips through the network.
 
-Each network gets its own ``vTypeDistribution`` of driver types whose traits (desired speed factor, acceleration,
-deceleration, time headway, imperfection, lane-change eagerness) are never shown to the model. They persist for a
-vehicle's whole trip, which is exactly the systematic error retrospection is meant to pick up from past mistakes.
+Each network gets its own ``vTypeDistribution`` of driver types whose traits (desired speed factor,
+acceleration,
+deceleration, time headway, imperfection, lane-change eagerness) are never shown to the model. They persist
+for a
+vehicle's whole trip, which is exactly the systematic error retrospection is meant to pick up from past
+mistakes.
 """
 
 from __future__ import annotations
@@ -25,23 +28,25 @@ CAR_FOLLOW_MODELS = ("IDM", "Krauss", "EIDM", "ACC", "CACC", "W99", "Wiedemann",
 class DriverSettings:
     """Ranges driver types are drawn from, uniformly and independently per type.
 
-    SUMO's IDM ignores ``sigma`` (checked with SUMO 1.28: identical trajectories for sigma 0 and 0.8), so driver
-    imperfection only acts on types whose car-following model uses it (Krauss); ``car_follow_models`` is a list
+    SUMO's IDM ignores ``sigma`` (checked with SUMO 1.28: identical trajectories for sigma 0 and 0.8), so
+    driver
+    imperfection only acts on types whose car-following model uses it (Krauss); ``car_follow_models`` is a
+    list
     drawn from uniformly per type, so repeating an entry weights it.
     """
 
-    num_driver_types: int = 60
-    car_follow_models: tuple[str, ...] = ("IDM", "IDM", "Krauss")
-    speed_factor: tuple[float, float] = (0.7, 1.3)  # x lane speed limit
-    accel: tuple[float, float] = (1.0, 4.0)  # m/s^2
-    decel: tuple[float, float] = (2.5, 6.0)  # m/s^2, comfortable braking
-    tau: tuple[float, float] = (0.6, 2.5)  # s, desired time headway
-    sigma: tuple[float, float] = (0.0, 0.6)  # driver imperfection (Krauss dawdling)
-    min_gap: tuple[float, float] = (1.5, 3.5)  # m, standstill gap
-    lc_speed_gain: tuple[float, float] = (0.2, 5.0)  # eagerness to change lanes for speed
-    lc_assertive: tuple[float, float] = (0.5, 3.0)  # willingness to accept small gaps
-    vehicle_length: tuple[float, float] = (3.8, 5.4)  # m (visible to the model through RolloutSample.sizes)
-    vehicle_width: tuple[float, float] = (1.65, 2.0)  # m
+    num_driver_types: int
+    car_follow_models: tuple[str, ...]
+    speed_factor: tuple[float, float]  # x lane speed limit
+    accel: tuple[float, float]  # m/s^2
+    decel: tuple[float, float]  # m/s^2, comfortable braking
+    tau: tuple[float, float]  # s, desired time headway
+    sigma: tuple[float, float]  # driver imperfection (Krauss dawdling)
+    min_gap: tuple[float, float]  # m, standstill gap
+    lc_speed_gain: tuple[float, float]  # eagerness to change lanes for speed
+    lc_assertive: tuple[float, float]  # willingness to accept small gaps
+    vehicle_length: tuple[float, float]  # m (visible to the model through RolloutSample.sizes)
+    vehicle_width: tuple[float, float]  # m
 
     def check(self) -> None:
         if self.num_driver_types < 1:
@@ -49,10 +54,21 @@ class DriverSettings:
         unknown = set(self.car_follow_models) - set(CAR_FOLLOW_MODELS)
         if not self.car_follow_models or unknown:
             raise ValueError(
-                f"car_follow_models must be a non-empty list of {CAR_FOLLOW_MODELS}, got {list(self.car_follow_models)}"
+                f"car_follow_models must be a non-empty list of {CAR_FOLLOW_MODELS}, "
+                f"got {list(self.car_follow_models)}"
             )
-        for name in ("speed_factor", "accel", "decel", "tau", "sigma", "min_gap", "lc_speed_gain", "lc_assertive",
-                     "vehicle_length", "vehicle_width"):
+        for name in (
+            "speed_factor",
+            "accel",
+            "decel",
+            "tau",
+            "sigma",
+            "min_gap",
+            "lc_speed_gain",
+            "lc_assertive",
+            "vehicle_length",
+            "vehicle_width",
+        ):
             lo, hi = getattr(self, name)
             if not 0 <= lo <= hi:
                 raise ValueError(f"{name} must be a range [lo, hi] with 0 <= lo <= hi, got [{lo}, {hi}]")
@@ -84,15 +100,23 @@ def sample_driver_types(rng: np.random.Generator, settings: DriverSettings) -> l
     traits = ("speed_factor", "accel", "decel", "tau", "sigma", "min_gap", "lc_speed_gain", "lc_assertive")
     for i in range(settings.num_driver_types):
         u = {name: float(rng.uniform(*getattr(settings, name))) for name in traits}
-        length, width = float(rng.uniform(*settings.vehicle_length)), float(rng.uniform(*settings.vehicle_width))
+        length, width = (
+            float(rng.uniform(*settings.vehicle_length)),
+            float(rng.uniform(*settings.vehicle_width)),
+        )
         model = str(rng.choice(list(settings.car_follow_models)))
         types.append(DriverType(f"driver{i:03d}", model, **u, length=length, width=width))
     return types
 
 
 def write_vtype_distribution(types: list[DriverType], path: Path) -> Path:
-    """Write an additional file with one ``vTypeDistribution`` (id ``DISTRIBUTION_ID``) of equally likely types."""
-    lines = ['<?xml version="1.0" encoding="UTF-8"?>', "<additional>", f'  <vTypeDistribution id="{DISTRIBUTION_ID}">']
+    """Write an additional file with one ``vTypeDistribution`` (id ``DISTRIBUTION_ID``) of equally likely
+    types."""
+    lines = [
+        '<?xml version="1.0" encoding="UTF-8"?>',
+        "<additional>",
+        f'  <vTypeDistribution id="{DISTRIBUTION_ID}">',
+    ]
     for t in types:
         # speedDev=0: the type's speed factor is the driver's, not the mean of a further per-vehicle draw.
         # emergencyDecel above decel so hard-braking drivers are not flagged as emergency braking by SUMO.
@@ -124,14 +148,16 @@ def write_vtype_distribution(types: list[DriverType], path: Path) -> Path:
 class DemandSettings:
     """How many trips and where (``insertion_density`` is a (lo, hi) range drawn per network)."""
 
-    insertion_density: tuple[float, float] = (150.0, 300.0)  # vehicles per hour per km of road
-    fringe_factor: float = 5.0  # weight of fringe edges as trip ends: most traffic enters from outside
-    min_trip_distance: float = 250.0  # m, straight-line distance between a trip's start and end edges
+    insertion_density: tuple[float, float]  # vehicles per hour per km of road
+    fringe_factor: float  # weight of fringe edges as trip ends: most traffic enters from outside
+    min_trip_distance: float  # m, straight-line distance between a trip's start and end edges
 
     def check(self) -> None:
         lo, hi = self.insertion_density
         if not 0 < lo <= hi:
-            raise ValueError(f"insertion_density must be a range [lo, hi] with 0 < lo <= hi, got [{lo}, {hi}]")
+            raise ValueError(
+                f"insertion_density must be a range [lo, hi] with 0 < lo <= hi, got [{lo}, {hi}]"
+            )
         if self.fringe_factor < 1:
             raise ValueError(f"fringe_factor must be >= 1, got {self.fringe_factor}")
         if self.min_trip_distance < 0:
@@ -148,7 +174,8 @@ def generate_trips(
     seed: int,
     tools: SumoTools,
 ) -> Path:
-    """Run randomTrips.py: departures over [0, end) at ``density`` veh/h/km, routed (``--validate``) into ``out``."""
+    """Run randomTrips.py: departures over [0, end) at ``density`` veh/h/km, routed (``--validate``) into
+    ``out``."""
     cmd = [
         str(tools.python),
         str(tools.random_trips),

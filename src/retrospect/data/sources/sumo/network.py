@@ -1,6 +1,8 @@
-"""Random road networks from ``netgenerate``: grid, spider and random layouts with varied lanes, lengths, junctions.
+"""Random road networks from ``netgenerate``: grid, spider and random layouts with varied lanes, lengths,
+junctions.
 
-Every network is drawn from a numpy ``Generator`` seeded per (data seed, split, index), so a split's networks are
+Every network is drawn from a numpy ``Generator`` seeded per (data seed, split, index), so a split's networks
+are
 reproducible and train/val never share one.
 """
 
@@ -19,15 +21,16 @@ JUNCTION_TYPES = ("traffic_light", "priority", "right_before_left", "allway_stop
 
 @dataclass(frozen=True)
 class NetworkSettings:
-    """Ranges the networks of a split are drawn from. ``(lo, hi)`` pairs are sampled uniformly (ints inclusive)."""
+    """Ranges the networks of a split are drawn from. ``(lo, hi)`` pairs are sampled uniformly (ints
+    inclusive)."""
 
-    layouts: tuple[str, ...] = LAYOUTS
-    junction_types: tuple[str, ...] = ("traffic_light", "priority", "right_before_left")
-    lane_numbers: tuple[int, int] = (1, 3)
-    edge_length: tuple[float, float] = (100.0, 220.0)
-    speed_limit: tuple[float, float] = (11.1, 16.7)
-    network_size: tuple[int, int] = (3, 5)  # ~junctions per side; see NetworkSpec.size
-    random_lane_fraction: float = 0.5
+    layouts: tuple[str, ...]
+    junction_types: tuple[str, ...]
+    lane_numbers: tuple[int, int]
+    edge_length: tuple[float, float]
+    speed_limit: tuple[float, float]
+    network_size: tuple[int, int]  # ~junctions per side; see NetworkSpec.size
+    random_lane_fraction: float
 
     def check(self) -> None:
         """Raise ValueError naming the field when a setting cannot produce a network."""
@@ -37,12 +40,20 @@ class NetworkSettings:
         bad_junctions = set(self.junction_types) - set(JUNCTION_TYPES)
         if not self.junction_types or bad_junctions:
             raise ValueError(
-                f"junction_types must be a non-empty subset of {JUNCTION_TYPES}, got {list(self.junction_types)}"
+                f"junction_types must be a non-empty subset of {JUNCTION_TYPES}, "
+                f"got {list(self.junction_types)}"
             )
-        for name, lo_min in (("lane_numbers", 1), ("edge_length", 20.0), ("speed_limit", 1.0), ("network_size", 2)):
+        for name, lo_min in (
+            ("lane_numbers", 1),
+            ("edge_length", 20.0),
+            ("speed_limit", 1.0),
+            ("network_size", 2),
+        ):
             lo, hi = getattr(self, name)
             if not lo_min <= lo <= hi:
-                raise ValueError(f"{name} must be a range [lo, hi] with {lo_min} <= lo <= hi, got [{lo}, {hi}]")
+                raise ValueError(
+                    f"{name} must be a range [lo, hi] with {lo_min} <= lo <= hi, got [{lo}, {hi}]"
+                )
         if not 0.0 <= self.random_lane_fraction <= 1.0:
             raise ValueError(f"random_lane_fraction must be in [0, 1], got {self.random_lane_fraction}")
 
@@ -89,7 +100,8 @@ class NetworkSpec:
         else:  # guarded by NetworkSettings.check
             raise ValueError(f"unknown layout {self.layout!r}")
         if self.junction_type == "traffic_light":
-            # Guessing places signals at the real intersections; dead ends and attach points stay priority nodes.
+            # Guessing places signals at the real intersections; dead ends and attach points stay priority
+            # nodes.
             args += ["--default.junctions.type=priority", "--tls.guess", "--tls.guess.threshold=0"]
         else:
             args += [f"--default.junctions.type={self.junction_type}"]

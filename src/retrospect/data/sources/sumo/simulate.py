@@ -1,4 +1,5 @@
-"""Running SUMO and reading what it writes: tool lookup, subprocess calls, fcd parquet -> Recording, net -> LaneMap."""
+"""Running SUMO and reading what it writes: tool lookup, subprocess calls, fcd parquet -> Recording, net ->
+LaneMap."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import os
 import re
 import shlex
 import shutil
+import signal
 import subprocess
 import sys
 from dataclasses import dataclass
@@ -57,7 +59,8 @@ def find_tools(sumo_home: str | None = None) -> SumoTools:
     """Locate sumo, netgenerate and randomTrips.py.
 
     Order: an explicit ``sumo_home`` (no fallback: a wrong explicit path is an error), the ``SUMO_HOME``
-    environment variable, the ``eclipse-sumo`` Python package, then ``sumo`` on PATH (SUMO_HOME guessed from it).
+    environment variable, the ``eclipse-sumo`` Python package, then ``sumo`` on PATH (SUMO_HOME guessed from
+    it).
     """
     if sumo_home:
         homes = [Path(sumo_home)]
@@ -68,7 +71,8 @@ def find_tools(sumo_home: str | None = None) -> SumoTools:
             homes.append(pkg)
         on_path = shutil.which("sumo")
         if on_path:
-            # A real binary in <prefix>/bin: SUMO_HOME is <prefix> or <prefix>/share/sumo (distribution packages).
+            # A real binary in <prefix>/bin: SUMO_HOME is <prefix> or <prefix>/share/sumo (distribution
+            # packages).
             prefix = Path(on_path).resolve().parent.parent
             homes += [prefix, prefix / "share" / "sumo"]
     tried = []
@@ -77,10 +81,13 @@ def find_tools(sumo_home: str | None = None) -> SumoTools:
         sumo, netgen = _binary(home, "sumo"), _binary(home, "netgenerate")
         trips = home / "tools" / "randomTrips.py"
         if sumo is not None and netgen is not None and trips.is_file():
-            return SumoTools(home=home, sumo=sumo, netgenerate=netgen, random_trips=trips, python=Path(sys.executable))
+            return SumoTools(
+                home=home, sumo=sumo, netgenerate=netgen, random_trips=trips, python=Path(sys.executable)
+            )
     where = ", ".join(tried) if tried else "nowhere (no SUMO_HOME, no `sumo` package, no `sumo` on PATH)"
     raise SimulatorNotFoundError(
-        f"SUMO not found: need bin/sumo, bin/netgenerate and tools/randomTrips.py under SUMO_HOME; looked in {where}. "
+        "SUMO not found: need bin/sumo, bin/netgenerate and tools/randomTrips.py under SUMO_HOME; "
+        f"looked in {where}. "
         f"To fix: {INSTALL_HINT}."
     )
 
@@ -88,7 +95,7 @@ def find_tools(sumo_home: str | None = None) -> SumoTools:
 @functools.lru_cache(maxsize=8)
 def sumo_version(sumo: Path) -> str:
     """Version string of a sumo binary, e.g. ``1.28.0``."""
-    out = subprocess.run([str(sumo), "--version"], capture_output=True, text=True, timeout=60)
+    out = subprocess.run([str(sumo), "--version"], capture_output=True, text=True, timeout=60, check=False)
     match = re.search(r"SUMO sumo (?:Version )?v?(\S+)", out.stdout)
     if out.returncode != 0 or match is None:
         raise SimulationFailedError(
@@ -99,11 +106,14 @@ def sumo_version(sumo: Path) -> str:
 
 
 def run_tool(cmd: list[str], cwd: Path, tools: SumoTools, timeout: float = 900.0) -> None:
-    """Run one SUMO tool in ``cwd``; a non-zero exit raises SimulationFailedError with the command and stderr tail."""
+    """Run one SUMO tool in ``cwd``; a non-zero exit raises SimulationFailedError with the command and stderr
+    tail."""
     env = {**os.environ, "SUMO_HOME": str(tools.home)}
     name = Path(cmd[1] if cmd[0] == str(tools.python) else cmd[0]).name
     try:
-        out = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
+        out = subprocess.run(
+            cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout, check=False
+        )
     except FileNotFoundError as e:
         raise SimulatorNotFoundError(f"cannot execute {cmd[0]!r} ({e}). To fix: {INSTALL_HINT}.") from e
     except subprocess.TimeoutExpired as e:
@@ -112,9 +122,15 @@ def run_tool(cmd: list[str], cwd: Path, tools: SumoTools, timeout: float = 900.0
             "Reduce source.duration or the network size (source.network_size)."
         ) from e
     if out.returncode != 0:
-        tail = "\n    ".join((out.stderr or out.stdout).strip().splitlines()[-15:])
+        lines = (out.stderr.strip() or out.stdout.strip() or "(nothing)").splitlines()
+        status = f"exit code {out.returncode}"
+        if (
+            out.returncode < 0
+        ):  # killed by a signal: SUMO crashes (e.g. SIGSEGV on truncated XML) print nothing
+            status += f" ({signal.Signals(-out.returncode).name}; check the input files for truncation)"
+        tail = "\n    ".join(lines[-15:])
         raise SimulationFailedError(
-            f"{name} failed with exit code {out.returncode} in {cwd}\n  command: {shlex.join(cmd)}\n"
+            f"{name} failed with {status} in {cwd}\n  command: {shlex.join(cmd)}\n"
             f"  stderr (last lines):\n    {tail}"
         )
 
@@ -123,9 +139,9 @@ def run_tool(cmd: list[str], cwd: Path, tools: SumoTools, timeout: float = 900.0
 class SimulationSettings:
     """How SUMO itself runs (not what it simulates)."""
 
-    step_length: float = 0.1  # s, integration step; the fcd period (the data dt) must be a multiple
-    lanechange_duration: float = 3.0  # s; >0 makes lane changes continuous instead of a one-step lateral jump
-    time_to_teleport: float = 120.0  # s stuck before SUMO removes a vehicle (removed, never teleported: no jumps)
+    step_length: float  # s, integration step; the fcd period (the data dt) must be a multiple
+    lanechange_duration: float  # s; >0 makes lane changes continuous instead of a one-step lateral jump
+    time_to_teleport: float  # s stuck before SUMO removes a vehicle (removed, never teleported: no jumps)
 
 
 def run_sumo(
@@ -140,7 +156,7 @@ def run_sumo(
     settings: SimulationSettings,
     tools: SumoTools,
 ) -> Path:
-    """Simulate [0, end) s and write floating-car data every ``period`` s from ``begin`` to ``fcd`` (parquet)."""
+    """Simulate [0, end) s; write floating-car data every ``period`` s from ``begin`` to ``fcd`` (parquet)."""
     cmd = [
         str(tools.sumo),
         f"--net-file={net}",
@@ -165,7 +181,9 @@ def run_sumo(
     ]
     run_tool(cmd, fcd.parent, tools)
     if not fcd.is_file():
-        raise SimulationFailedError(f"sumo exited cleanly but wrote no fcd file {fcd}\n  command: {shlex.join(cmd)}")
+        raise SimulationFailedError(
+            f"sumo exited cleanly but wrote no fcd file {fcd}\n  command: {shlex.join(cmd)}"
+        )
     return fcd
 
 
@@ -182,8 +200,8 @@ def _fcd_frame(path: Path):
     missing = [c for c in FCD_COLUMNS if c not in df.columns]
     if missing:
         raise DataSourceError(
-            f"fcd file {path} lacks columns {missing} (has {list(df.columns)}); SUMO's parquet fcd layout changed? "
-            "Use eclipse-sumo>=1.20."
+            f"fcd file {path} lacks columns {missing} (has {list(df.columns)}); SUMO's parquet fcd layout "
+            "changed? Use eclipse-sumo>=1.20."
         )
     # Rows of a timestep without vehicles (if SUMO writes them) carry no id.
     return df.loc[df["id"].notna(), list(FCD_COLUMNS)]
@@ -201,10 +219,14 @@ def read_fcd(
 ) -> tuple[Recording, int]:
     """fcd parquet -> Recording on the grid ``begin + k * dt`` (k < (end - begin) / dt).
 
-    SUMO reports the front bumper and an angle in degrees clockwise from north; the recording holds the vehicle
-    centre (front minus half the length along the heading) and yaw = radians(90 - angle), counter-clockwise from +x.
-    A vehicle's rows are split into separate agents (``id#1``, ``id#2``...) wherever it is missing for a step or
-    jumps further than ``max_speed * dt`` per step, so no track ever contains a jump. Returns the recording and
+    SUMO reports the front bumper and an angle in degrees clockwise from north; the recording holds the
+    vehicle
+    centre (front minus half the length along the heading) and yaw = radians(90 - angle), counter-clockwise
+    from +x.
+    A vehicle's rows are split into separate agents (``id#1``, ``id#2``...) wherever it is missing for a step
+    or
+    jumps further than ``max_speed * dt`` per step, so no track ever contains a jump. Returns the recording
+    and
     the number of such splits.
     """
     df = _fcd_frame(path)
@@ -221,7 +243,9 @@ def read_fcd(
     df, k = df.loc[inside], k[inside]
     unknown = sorted(set(df["type"].unique()) - set(type_sizes))
     if unknown:
-        raise DataSourceError(f"fcd file {path}: vehicle types {unknown[:5]} are not in the driver distribution")
+        raise DataSourceError(
+            f"fcd file {path}: vehicle types {unknown[:5]} are not in the driver distribution"
+        )
 
     vid = df["id"].astype(str).to_numpy()
     x, y = df["x"].to_numpy(np.float64), df["y"].to_numpy(np.float64)
@@ -236,7 +260,10 @@ def read_fcd(
     vid, k, x, y, yaw, speed, vtype = (a[order] for a in (vid, k, x, y, yaw, speed, vtype))
     new_vehicle = np.concatenate([[True], vid[1:] != vid[:-1]])
     dk = np.concatenate([[1], np.diff(k)])
-    jump = np.hypot(np.concatenate([[0.0], np.diff(x)]), np.concatenate([[0.0], np.diff(y)])) > max_speed * dt * dk
+    jump = (
+        np.hypot(np.concatenate([[0.0], np.diff(x)]), np.concatenate([[0.0], np.diff(y)]))
+        > max_speed * dt * dk
+    )
     split = ~new_vehicle & ((dk != 1) | jump)
     if (~new_vehicle & (dk == 0)).any():
         raise DataSourceError(f"fcd file {path}: a vehicle appears twice in one timestep")
@@ -251,7 +278,9 @@ def read_fcd(
     first_k = np.full(n_agents, np.iinfo(np.int64).max)
     np.minimum.at(first_k, segment, k)
     agent_names = np.empty(n_agents, dtype=object)
-    agent_names[segment[starts]] = [f"{v}#{p}" if p else str(v) for v, p in zip(vid[starts], piece[starts])]
+    agent_names[segment[starts]] = [
+        f"{v}#{p}" if p else str(v) for v, p in zip(vid[starts], piece[starts], strict=True)
+    ]
     agent_type = np.empty(n_agents, dtype=object)
     agent_type[segment[starts]] = vtype[starts]
     rank = np.lexsort((agent_names.astype(str), first_k))
@@ -291,7 +320,8 @@ def read_lanes(net_path: Path) -> LaneMap:
 
     is_intersection: the lane is internal (inside a junction); speed_limit: the lane's speed in m/s;
     turn_direction: for internal lanes the direction of the connection they realise (l/L left 1, r/R right -1,
-    s straight 0), 0 for normal lanes and unknown directions. Lanes closed to passenger cars are not road for them
+    s straight 0), 0 for normal lanes and unknown directions. Lanes closed to passenger cars are not road for
+    them
     and are left out.
     """
     import sumolib  # heavy import, only where nets are read

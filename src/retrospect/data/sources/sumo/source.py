@@ -1,7 +1,9 @@
 """The embedded default data source: SUMO traffic generated locally, one random network per simulation.
 
-Network ``i`` of split ``s`` is drawn from ``stable_seed(seed, s, i)``, so train and val never share a network and
-the same data seed always gives identical arrays. Networks are simulated in parallel processes (each in its own
+Network ``i`` of split ``s`` is drawn from ``stable_seed(seed, s, i)``, so train and val never share a network
+and
+the same data seed always gives identical arrays. Networks are simulated in parallel processes (each in its
+own
 temporary directory) and their rollouts are yielded in network order.
 """
 
@@ -47,51 +49,86 @@ class SumoConfigError(DataSourceError, ValueError):
     """A SUMO source setting is out of range or inconsistent."""
 
 
+# : Defaults of the list-valued settings, shared by the schema and the constructor. (lo, hi) pairs are ranges
+# drawn
+#: from uniformly, per network (network, demand) or per driver type (traits).
+RANGES: dict[str, tuple] = dict(
+    layouts=("grid", "spider", "random"),
+    junction_types=("traffic_light", "priority", "right_before_left"),
+    lane_numbers=(1, 3),
+    edge_length=(100.0, 220.0),  # m
+    speed_limit=(11.1, 16.7),  # m/s (40-60 km/h)
+    network_size=(3, 4),  # see NetworkSpec.size
+    insertion_density=(400.0, 800.0),  # vehicles / h / km of road
+    car_follow_models=(
+        "IDM",
+        "IDM",
+        "Krauss",
+    ),  # SUMO's IDM ignores sigma; Krauss drivers carry the imperfection
+    speed_factor=(0.7, 1.3),  # x speed limit
+    accel=(1.0, 4.0),  # m/s^2
+    decel=(2.5, 6.0),  # m/s^2
+    tau=(0.6, 2.5),  # s, time headway
+    sigma=(0.0, 0.6),  # imperfection
+    min_gap=(1.5, 3.5),  # m
+    lc_speed_gain=(0.2, 5.0),  # lane-change eagerness for speed
+    lc_assertive=(0.5, 3.0),  # accepted gap size
+    vehicle_length=(3.8, 5.4),  # m
+    vehicle_width=(1.65, 2.0),  # m
+)
+
+
+def _range(name: str):
+    return field(default_factory=lambda: list(RANGES[name]))
+
+
 @dataclass
 class SumoSourceConfig:
-    """Schema of ``data.source`` for SUMO. (lo, hi) lists are ranges drawn from uniformly (per network or type)."""
+    """Schema of ``data.source`` for SUMO (the defaults are the 2 Hz profile of conf/data/sumo.yaml)."""
 
     _target_: str = "retrospect.data.sources.sumo.source.SumoSource"
     dt: float = MISSING  # s between recorded steps (= fcd period); conf files set ${..dt}
-    train_networks: int = 12
-    val_networks: int = 4
-    duration: float = 240.0  # s recorded per network, after the warm-up
-    warmup: float = 60.0  # s simulated before recording starts, so the network is filled with traffic
+    train_networks: int = 32
+    val_networks: int = 10
+    duration: float = 40.0  # s recorded per network, after the warm-up
+    warmup: float = 60.0  # s simulated before recording starts, so the network is full of traffic
     # Road networks (netgenerate).
-    layouts: List[str] = field(default_factory=lambda: ["grid", "spider", "random"])
-    junction_types: List[str] = field(default_factory=lambda: ["traffic_light", "priority", "right_before_left"])
-    lane_numbers: List[int] = field(default_factory=lambda: [1, 3])
-    edge_length: List[float] = field(default_factory=lambda: [100.0, 220.0])  # m
-    speed_limit: List[float] = field(default_factory=lambda: [11.1, 16.7])  # m/s (40-60 km/h)
-    network_size: List[int] = field(default_factory=lambda: [3, 5])
+    layouts: List[str] = _range("layouts")
+    junction_types: List[str] = _range("junction_types")
+    lane_numbers: List[int] = _range("lane_numbers")
+    edge_length: List[float] = _range("edge_length")
+    speed_limit: List[float] = _range("speed_limit")
+    network_size: List[int] = _range("network_size")
     random_lane_fraction: float = 0.5  # share of networks whose edges get 1..lanes lanes at random
     # Demand (randomTrips.py).
-    insertion_density: List[float] = field(default_factory=lambda: [150.0, 300.0])  # veh / h / km of road
-    fringe_factor: float = 5.0
+    insertion_density: List[float] = _range("insertion_density")
+    fringe_factor: float = 5.0  # weight of fringe edges as trip ends
     min_trip_distance: float = 250.0  # m
-    # Hidden driver traits (vTypeDistribution per network).
+    # Hidden driver traits (one vTypeDistribution per network).
     num_driver_types: int = 60
-    car_follow_models: List[str] = field(default_factory=lambda: ["IDM", "IDM", "Krauss"])
-    speed_factor: List[float] = field(default_factory=lambda: [0.7, 1.3])
-    accel: List[float] = field(default_factory=lambda: [1.0, 4.0])  # m/s^2
-    decel: List[float] = field(default_factory=lambda: [2.5, 6.0])  # m/s^2
-    tau: List[float] = field(default_factory=lambda: [0.6, 2.5])  # s
-    sigma: List[float] = field(default_factory=lambda: [0.0, 0.6])
-    min_gap: List[float] = field(default_factory=lambda: [1.5, 3.5])  # m
-    lc_speed_gain: List[float] = field(default_factory=lambda: [0.2, 5.0])
-    lc_assertive: List[float] = field(default_factory=lambda: [0.5, 3.0])
-    vehicle_length: List[float] = field(default_factory=lambda: [3.8, 5.4])  # m
-    vehicle_width: List[float] = field(default_factory=lambda: [1.65, 2.0])  # m
+    car_follow_models: List[str] = _range("car_follow_models")
+    speed_factor: List[float] = _range("speed_factor")
+    accel: List[float] = _range("accel")
+    decel: List[float] = _range("decel")
+    tau: List[float] = _range("tau")
+    sigma: List[float] = _range("sigma")
+    min_gap: List[float] = _range("min_gap")
+    lc_speed_gain: List[float] = _range("lc_speed_gain")
+    lc_assertive: List[float] = _range("lc_assertive")
+    vehicle_length: List[float] = _range("vehicle_length")
+    vehicle_width: List[float] = _range("vehicle_width")
     # SUMO run.
     step_length: float = 0.1  # s
     lanechange_duration: float = 3.0  # s
     time_to_teleport: float = 120.0  # s
     # Rollout cutting.
     hop: Optional[int] = None  # steps between window starts of one target (None: the rollout window)
-    min_target_displacement: float = 2.0  # m over the target's current..future span; less is "target_stationary"
+    min_target_displacement: float = (
+        2.0  # m over the target's current..future span; less is "target_stationary"
+    )
     max_speed: float = 60.0  # m/s; a larger step-to-step jump splits a track
     # Execution.
-    num_workers: int = 2
+    num_workers: int = 2  # processes, one network each at a time
     sumo_home: Optional[str] = None  # None: SUMO_HOME, the eclipse-sumo package, or PATH
     work_dir: Optional[str] = None  # keep SUMO's files under <work_dir>/<split>/<index> (None: temp dirs)
     progress: bool = True
@@ -132,8 +169,21 @@ class NetworkResult:
     stats: dict
 
 
-def simulate_network(job: NetworkJob, workdir: Path) -> tuple[Recording, dict]:
-    """Generate, simulate and read one network in ``workdir``; returns its Recording and what was drawn."""
+def simulate_network(job: NetworkJob) -> tuple[Recording, dict]:
+    """Generate, simulate and read one network; returns its Recording and what was drawn.
+
+    SUMO's files go to a temporary directory, or stay in ``<work_dir>/<split>/<index>`` when ``job.work_dir``
+    is set.
+    """
+    if job.work_dir is not None:
+        workdir = Path(job.work_dir) / job.split / f"{job.index:03d}"
+        workdir.mkdir(parents=True, exist_ok=True)
+        return _simulate_in(job, workdir)
+    with tempfile.TemporaryDirectory(prefix=f"sumo_{job.split}_{job.index:03d}_") as tmp:
+        return _simulate_in(job, Path(tmp))
+
+
+def _simulate_in(job: NetworkJob, workdir: Path) -> tuple[Recording, dict]:
     t0 = time.perf_counter()
     rng = np.random.default_rng(job.seed)
     netgen_seed, trips_seed, sumo_seed = (int(s) for s in rng.integers(0, 2**31 - 1, size=3))
@@ -143,13 +193,26 @@ def simulate_network(job: NetworkJob, workdir: Path) -> tuple[Recording, dict]:
     vtypes = write_vtype_distribution(types, workdir / "drivers.add.xml")
     density = float(rng.uniform(*job.demand.insertion_density))
     end = job.warmup + job.duration
-    trips = generate_trips(net, vtypes, workdir / "trips.rou.xml", end, density, job.demand, trips_seed, job.tools)
-    fcd = run_sumo(net, trips, vtypes, workdir / "fcd.parquet", job.warmup, end, job.dt, sumo_seed,
-                   job.simulation, job.tools)
+    trips = generate_trips(
+        net, vtypes, workdir / "trips.rou.xml", end, density, job.demand, trips_seed, job.tools
+    )
+    fcd = run_sumo(
+        net,
+        trips,
+        vtypes,
+        workdir / "fcd.parquet",
+        job.warmup,
+        end,
+        job.dt,
+        sumo_seed,
+        job.simulation,
+        job.tools,
+    )
     lanes = read_lanes(net)
     sizes = {t.id: (t.length, t.width) for t in types}
-    recording, splits = read_fcd(fcd, job.dt, job.warmup, end, sizes, lanes, f"sumo/{job.split}/{job.index:03d}",
-                                 job.max_speed)
+    recording, splits = read_fcd(
+        fcd, job.dt, job.warmup, end, sizes, lanes, f"sumo/{job.split}/{job.index:03d}", job.max_speed
+    )
     recording.validate()
     stats = {
         "network": asdict(spec),
@@ -166,18 +229,19 @@ def simulate_network(job: NetworkJob, workdir: Path) -> tuple[Recording, dict]:
 def _run_job(args: tuple[NetworkJob, RolloutSpec, Optional[int], float]) -> NetworkResult:
     """Worker entry point: simulate one network and cut its rollouts."""
     job, spec, hop, min_disp = args
-    if job.work_dir is not None:
-        workdir = Path(job.work_dir) / job.split / f"{job.index:03d}"
-        workdir.mkdir(parents=True, exist_ok=True)
-        recording, stats = simulate_network(job, workdir)
-    else:
-        with tempfile.TemporaryDirectory(prefix=f"sumo_{job.split}_{job.index:03d}_") as tmp:
-            recording, stats = simulate_network(job, Path(tmp))
+    recording, stats = simulate_network(job)
     t0 = time.perf_counter()
     discards = DiscardCounter()
     samples = list(cut_rollouts(recording, spec, discards, hop=hop, min_target_displacement=min_disp))
     stats["cut_s"] = time.perf_counter() - t0
     return NetworkResult(samples, discards, stats)
+
+
+def _pool_context():
+    """fork where the OS has it: workers only run numpy and SUMO subprocesses, and unlike spawn it needs no
+    ``if __name__ == "__main__"`` guard in the calling script."""
+    methods = multiprocessing.get_all_start_methods()
+    return multiprocessing.get_context("fork" if "fork" in methods else "spawn")
 
 
 def _pairs(values, name: str, cast=float) -> tuple:
@@ -195,42 +259,42 @@ class SumoSource:
     def __init__(
         self,
         dt: float,
-        train_networks: int = 12,
-        val_networks: int = 4,
-        duration: float = 240.0,
-        warmup: float = 60.0,
-        layouts: Sequence[str] = ("grid", "spider", "random"),
-        junction_types: Sequence[str] = ("traffic_light", "priority", "right_before_left"),
-        lane_numbers: Sequence[int] = (1, 3),
-        edge_length: Sequence[float] = (100.0, 220.0),
-        speed_limit: Sequence[float] = (11.1, 16.7),
-        network_size: Sequence[int] = (3, 5),
-        random_lane_fraction: float = 0.5,
-        insertion_density: Sequence[float] = (150.0, 300.0),
-        fringe_factor: float = 5.0,
-        min_trip_distance: float = 250.0,
-        num_driver_types: int = 60,
-        car_follow_models: Sequence[str] = ("IDM", "IDM", "Krauss"),
-        speed_factor: Sequence[float] = (0.7, 1.3),
-        accel: Sequence[float] = (1.0, 4.0),
-        decel: Sequence[float] = (2.5, 6.0),
-        tau: Sequence[float] = (0.6, 2.5),
-        sigma: Sequence[float] = (0.0, 0.6),
-        min_gap: Sequence[float] = (1.5, 3.5),
-        lc_speed_gain: Sequence[float] = (0.2, 5.0),
-        lc_assertive: Sequence[float] = (0.5, 3.0),
-        vehicle_length: Sequence[float] = (3.8, 5.4),
-        vehicle_width: Sequence[float] = (1.65, 2.0),
-        step_length: float = 0.1,
-        lanechange_duration: float = 3.0,
-        time_to_teleport: float = 120.0,
-        hop: Optional[int] = None,
-        min_target_displacement: float = 2.0,
-        max_speed: float = 60.0,
-        num_workers: int = 2,
-        sumo_home: Optional[str] = None,
-        work_dir: Optional[str] = None,
-        progress: bool = True,
+        train_networks: int = SumoSourceConfig.train_networks,
+        val_networks: int = SumoSourceConfig.val_networks,
+        duration: float = SumoSourceConfig.duration,
+        warmup: float = SumoSourceConfig.warmup,
+        layouts: Sequence[str] = RANGES["layouts"],
+        junction_types: Sequence[str] = RANGES["junction_types"],
+        lane_numbers: Sequence[int] = RANGES["lane_numbers"],
+        edge_length: Sequence[float] = RANGES["edge_length"],
+        speed_limit: Sequence[float] = RANGES["speed_limit"],
+        network_size: Sequence[int] = RANGES["network_size"],
+        random_lane_fraction: float = SumoSourceConfig.random_lane_fraction,
+        insertion_density: Sequence[float] = RANGES["insertion_density"],
+        fringe_factor: float = SumoSourceConfig.fringe_factor,
+        min_trip_distance: float = SumoSourceConfig.min_trip_distance,
+        num_driver_types: int = SumoSourceConfig.num_driver_types,
+        car_follow_models: Sequence[str] = RANGES["car_follow_models"],
+        speed_factor: Sequence[float] = RANGES["speed_factor"],
+        accel: Sequence[float] = RANGES["accel"],
+        decel: Sequence[float] = RANGES["decel"],
+        tau: Sequence[float] = RANGES["tau"],
+        sigma: Sequence[float] = RANGES["sigma"],
+        min_gap: Sequence[float] = RANGES["min_gap"],
+        lc_speed_gain: Sequence[float] = RANGES["lc_speed_gain"],
+        lc_assertive: Sequence[float] = RANGES["lc_assertive"],
+        vehicle_length: Sequence[float] = RANGES["vehicle_length"],
+        vehicle_width: Sequence[float] = RANGES["vehicle_width"],
+        step_length: float = SumoSourceConfig.step_length,
+        lanechange_duration: float = SumoSourceConfig.lanechange_duration,
+        time_to_teleport: float = SumoSourceConfig.time_to_teleport,
+        hop: Optional[int] = SumoSourceConfig.hop,
+        min_target_displacement: float = SumoSourceConfig.min_target_displacement,
+        max_speed: float = SumoSourceConfig.max_speed,
+        num_workers: int = SumoSourceConfig.num_workers,
+        sumo_home: Optional[str] = SumoSourceConfig.sumo_home,
+        work_dir: Optional[str] = SumoSourceConfig.work_dir,
+        progress: bool = SumoSourceConfig.progress,
     ) -> None:
         try:
             self.network = NetworkSettings(
@@ -255,8 +319,15 @@ class SumoSource:
                 **{
                     name: _pairs(value, name)
                     for name, value in dict(
-                        speed_factor=speed_factor, accel=accel, decel=decel, tau=tau, sigma=sigma, min_gap=min_gap,
-                        lc_speed_gain=lc_speed_gain, lc_assertive=lc_assertive, vehicle_length=vehicle_length,
+                        speed_factor=speed_factor,
+                        accel=accel,
+                        decel=decel,
+                        tau=tau,
+                        sigma=sigma,
+                        min_gap=min_gap,
+                        lc_speed_gain=lc_speed_gain,
+                        lc_assertive=lc_assertive,
+                        vehicle_length=vehicle_length,
                         vehicle_width=vehicle_width,
                     ).items()
                 },
@@ -282,7 +353,9 @@ class SumoSource:
             if int(value) < 1:
                 raise SumoConfigError(f"data.source.{name} must be >= 1, got {value}")
         if not (duration > 0 and warmup >= 0):
-            raise SumoConfigError(f"data.source.duration must be > 0 and warmup >= 0, got {duration}, {warmup}")
+            raise SumoConfigError(
+                f"data.source.duration must be > 0 and warmup >= 0, got {duration}, {warmup}"
+            )
         if hop is not None and int(hop) < 1:
             raise SumoConfigError(f"data.source.hop must be >= 1 or null, got {hop}")
         self.num_networks = {"train": int(train_networks), "val": int(val_networks)}
@@ -298,7 +371,7 @@ class SumoSource:
 
     @property
     def tools(self) -> SumoTools:
-        """The SUMO executables, looked up on first use (raises SimulatorNotFoundError with what to install)."""
+        """The SUMO executables, looked up on first use (SimulatorNotFoundError says what to install)."""
         if self._tools is None:
             self._tools = find_tools(self.sumo_home)
         return self._tools
@@ -324,35 +397,35 @@ class SumoSource:
 
     def recording(self, split: str, index: int, seed: int) -> Recording:
         """The full recording of network ``index`` of ``split`` (for inspection and plots)."""
-        job = self.job(split, index, seed)
-        with tempfile.TemporaryDirectory(prefix=f"sumo_{split}_{index:03d}_") as tmp:
-            return simulate_network(job, Path(tmp))[0]
+        return simulate_network(self.job(split, index, seed))[0]
 
-    def rollouts(self, split: str, spec: RolloutSpec, discards: DiscardCounter, seed: int) -> Iterator[RolloutSample]:
+    def rollouts(
+        self, split: str, spec: RolloutSpec, discards: DiscardCounter, seed: int
+    ) -> Iterator[RolloutSample]:
         n = self.num_networks.get(split)
         if n is None:
             raise DataSourceError(f"SUMO source has splits {self.splits}, not {split!r}")
         window_s = spec.window * self.dt
         if window_s > self.duration:
             raise NoScenariosError(
-                f"SUMO {split}: a rollout spans {spec.window} steps = {window_s:.1f} s (history {spec.history}, "
-                f"steps {spec.steps}, stride {spec.stride}, future {spec.future} at dt {self.dt} s) but only "
-                f"{self.duration:.1f} s are recorded per network. Raise data.source.duration or shorten "
-                "data.history / data.future / data.steps."
+                f"SUMO {split}: a rollout spans {spec.window} steps = {window_s:.1f} s (history "
+                f"{spec.history}, steps {spec.steps}, stride {spec.stride}, future {spec.future} at dt "
+                f"{self.dt} s) but only {self.duration:.1f} s are recorded per network. Raise "
+                "data.source.duration or shorten data.history / data.future / data.steps."
             )
         jobs = [(self.job(split, i, seed), spec, self.hop, self.min_target_displacement) for i in range(n)]
         total, counts, t0 = 0, DiscardCounter(), time.perf_counter()
         agents, lanes = [], []
         bar = tqdm(total=n, desc=f"SUMO {split}", unit="net", disable=None if self.progress else True)
         workers = min(self.num_workers, n)
-        pool = multiprocessing.get_context("spawn").Pool(workers) if workers > 1 else None
+        pool = _pool_context().Pool(workers) if workers > 1 else None
         try:
             results = pool.imap(_run_job, jobs) if pool is not None else map(_run_job, jobs)
             for result in results:  # imap keeps job order: deterministic output whatever finishes first
                 counts.update(result.discards)
                 for sample in result.samples:
                     agents.append(sample.num_agents)
-                    lanes.append(int((sample.step_segments >= 0).sum(1).mean()))
+                    lanes.append(float((sample.step_segments >= 0).sum(1).mean()))
                     total += 1
                     yield sample
                 bar.update(1)
@@ -364,14 +437,20 @@ class SumoSource:
             discards.update(counts)
         if total == 0:
             raise NoScenariosError(
-                f"SUMO {split}: {n} networks gave no rollout (discards: {counts.report()}). A rollout needs a "
-                f"target tracked for {window_s:.1f} s. Raise data.source.duration ({self.duration:.0f} s) or "
-                "data.source.insertion_density, lower data.source.min_target_displacement, or shorten "
+                f"SUMO {split}: {n} networks gave no rollout (discards: {counts.report()}). A rollout needs "
+                f"a target tracked for {window_s:.1f} s. Raise data.source.duration ({self.duration:.0f} s) "
+                "or data.source.insertion_density, lower data.source.min_target_displacement, or shorten "
                 "data.history / data.future / data.steps."
             )
         log.info(
-            "SUMO %s: %d rollouts from %d networks in %.1f s (mean %.1f agents, %.1f lane segments per step); "
-            "discarded: %s", split, total, n, time.perf_counter() - t0, np.mean(agents), np.mean(lanes),
+            "SUMO %s: %d rollouts from %d networks in %.1f s (mean %.1f agents, %.1f lane segments per "
+            "step); discarded: %s",
+            split,
+            total,
+            n,
+            time.perf_counter() - t0,
+            np.mean(agents),
+            np.mean(lanes),
             counts.report(),
         )
 

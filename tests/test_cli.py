@@ -1,0 +1,83 @@
+"""The commands end to end on a tiny SUMO data set: train, then eval reproduces the validation numbers."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY_SUMO = [
+    "data.source.train_networks=1", "data.source.val_networks=1", "data.source.duration=90",
+    "data.source.warmup=30", "data.source.network_size=[3,3]", "data.source.num_workers=1",
+    "data.source.progress=false",
+]  # fmt: skip
+
+
+def run(module: str, *args: str) -> subprocess.CompletedProcess:
+    proc = subprocess.run([sys.executable, "-m", module, *args], cwd=ROOT, capture_output=True, text=True,
+                          timeout=600)  # fmt: skip
+    assert proc.returncode == 0, f"{module} failed:\n{proc.stdout[-3000:]}\n{proc.stderr[-5000:]}"
+    return proc
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("cli")
+    run_dir = tmp / "train"
+    run("retrospect.train", "experiment=quick", "head=ret_c", "B=3", "trainer.max_epochs=2",
+        "trainer.enable_progress_bar=false", f"paths.cache_dir={tmp / 'cache'}", f"hydra.run.dir={run_dir}",
+        "data.limit_train=64", "data.limit_val=32", *TINY_SUMO)  # fmt: skip
+    return tmp, run_dir
+
+
+def test_train_writes_the_run_directory(trained):
+    _, run_dir = trained
+    record = json.loads((run_dir / "metrics.json").read_text())
+    for key in ("dataset", "head", "K", "B", "R", "split", "agent_dropout", "minADE", "minFDE", "MR",
+                "metric_conventions", "git_sha", "versions"):  # fmt: skip
+        assert key in record, key
+    assert record["dataset"] == "sumo" and record["head"] == "ret_c" and record["B"] == 3
+    assert len(record["minADE"]) == len(record["MR"]) == record["R"] == 7
+    assert (run_dir / "checkpoints" / "last.ckpt").is_file()
+    assert (run_dir / ".hydra" / "config.yaml").is_file()
+    assert list((run_dir / "tensorboard").glob("events.out.tfevents.*"))
+    assert (run_dir / "csv" / "metrics.csv").is_file()
+
+
+def test_eval_reproduces_training_validation_and_runs_ood(trained):
+    tmp, run_dir = trained
+    record = json.loads((run_dir / "metrics.json").read_text())
+    ckpt = record["checkpoint"]
+    out = tmp / "eval"
+    run("retrospect.eval", f"ckpt_path={ckpt}", f"hydra.run.dir={out}", "logger=none")
+    again = json.loads((out / "metrics.json").read_text())
+    for m in ("minADE", "minFDE", "MR"):
+        assert again[m] == pytest.approx(record[m], abs=1e-6), m
+    ood_dir = tmp / "ood"
+    run("retrospect.eval", f"ckpt_path={ckpt}", f"hydra.run.dir={ood_dir}", "logger=none", "eval.agent_dropout=0.1")
+    ood = json.loads((ood_dir / "metrics.json").read_text())
+    assert ood["agent_dropout"] == 0.1 and len(ood["minADE"]) == 7
+    assert ood["minADE"] != record["minADE"]
+
+
+def test_data_command_prints_counts_and_draws(trained, tmp_path):
+    tmp, _ = trained
+    png = tmp_path / "rollout.png"
+    proc = run("retrospect.data", f"paths.cache_dir={tmp / 'cache'}", f"plot={png}", f"hydra.run.dir={tmp_path}",
+               *TINY_SUMO)  # fmt: skip
+    summary = json.loads(proc.stdout[: proc.stdout.rindex("}") + 1])
+    assert summary["train"]["samples"] > 0 and summary["val"]["samples"] > 0
+    assert "discarded" in summary["train"]
+    assert png.stat().st_size > 10_000
+
+
+def test_typo_fails_before_any_work(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "retrospect.train", "data.rolout_steps=3",
+                           f"hydra.run.dir={tmp_path}"], cwd=ROOT, capture_output=True, text=True)  # fmt: skip
+    assert proc.returncode != 0
+    assert "rolout_steps" in proc.stderr
+    assert not (tmp_path / "checkpoints").exists()
