@@ -13,7 +13,7 @@ defaults:
   - eval: default
   - hydra: default
   - optional local: default
-  - experiment: null
+  - experiment: sumo_main  # the default run (`make train`); experiment=<name> picks another
   - debug: null
 
 task_name: train

@@ -20,7 +20,6 @@ from fixtures.nuscenes_fixture import (
     lane_tokens,
     write_nuscenes_fixture,
 )
-
 from retrospect.data.rollout import DiscardCounter, RolloutSpec
 from retrospect.data.scenario import AgentType
 from retrospect.data.sources.common import BadFileError, BadRecordError, MissingExtraError, SplitError

@@ -19,7 +19,7 @@ future: 60
 steps: 6
 stride: 5
 cache_dir: ${paths.cache_dir}
-seed: ${seed}
+seed: 0  # data seed (what is generated or how splits are drawn), independent of the training seed
 
 source:
   _target_: retrospect.data.sources.argoverse2.Argoverse2Source

@@ -16,7 +16,7 @@ future: 12
 steps: 7
 stride: 1
 cache_dir: ${paths.cache_dir}
-seed: ${seed}
+seed: 0  # data seed (what is generated or how splits are drawn), independent of the training seed
 
 source:
   _target_: retrospect.data.sources.scenarionet.ScenarioNetSource

@@ -11,7 +11,7 @@ future: 12
 steps: 7
 stride: 1
 cache_dir: ${paths.cache_dir}
-seed: ${seed}
+seed: 0  # data seed (what is generated or how splits are drawn), independent of the training seed
 
 # Crops (window = 4 + 6 + 1 + 12 = 23 steps, 11.5 s): a typical sample has ~10-30 agents (mean ~17) and
 # ~55 lane segments of 5 points per step (8 m each).

@@ -1,6 +1,7 @@
 # @package _global_
 # The paper's nuScenes setting on the embedded SUMO data: LAformer (nuScenes preset), K=5, B=6, R=7 at 2 Hz.
-# CPU recipe (2 cores): one run in about 15 minutes. Sweep the heads with -m head=none,ret_s,ret_c.
+# CPU recipe (2 cores): 3,000 training scenarios (21,000 step samples) x 4 epochs, about 15 minutes per run.
+# Sweep the heads with -m head=none,ret_s,ret_c.
 defaults:
   - override /data: sumo
   - override /model: laformer_nuscenes
@@ -8,8 +9,10 @@ defaults:
 
 K: 5
 B: 6
+data:
+  limit_train: 3000
 trainer:
-  max_epochs: 8
+  max_epochs: 4
 optim:
   lr: 1.0e-3
   step_size: 3

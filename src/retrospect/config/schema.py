@@ -7,8 +7,8 @@ Each scenario source keeps its own schema beside its code (``<module>.CONFIG``);
 from __future__ import annotations
 
 import importlib
-from pathlib import Path
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Optional
 
 from hydra.core.config_store import ConfigStore
@@ -160,10 +160,11 @@ class TablesConfig:
 
     stage: str = "all"
     out_dir: str = MISSING
-    experiments: list = field(default_factory=lambda: ["main", "ood", "buffer"])
+    experiments: list = field(default_factory=lambda: ["main", "ood", "buffer_gru"])
     overrides: list = field(default_factory=list)
     sweeps: dict = field(default_factory=dict)
-    ood: Any = field(default_factory=lambda: {"from": "main", "agent_dropout": 0.1})
+    ood: dict = field(default_factory=dict)
+    agent_dropout: float = 0.1
     paths: PathsConfig = field(default_factory=PathsConfig)
 
 

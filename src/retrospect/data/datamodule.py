@@ -13,6 +13,7 @@ from typing import Any, Optional
 
 import lightning as L
 import numpy as np
+import torch
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 from torch.utils.data import DataLoader, Dataset, Sampler
@@ -183,7 +184,8 @@ class RolloutDataModule(L.LightningDataModule):
         return DataLoader(
             dataset,
             batch_size=batch_size,
-            sampler=EpochShuffleSampler(len(dataset), self.seed) if shuffle else None,
+            # the order follows the training seed (seed_everything), not the data seed
+            sampler=EpochShuffleSampler(len(dataset), torch.initial_seed() % 2**32) if shuffle else None,
             num_workers=self.num_workers,
             collate_fn=partial(collate_rollouts, spec=self.spec),
             persistent_workers=self.num_workers > 0,

@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 import hydra
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from retrospect.config.schema import project_root, register_configs
 from retrospect.tables.collect import collect_tables
@@ -31,13 +31,26 @@ def run_sweep(name: str, overrides: list[str], extra: list[str], out_dir: Path) 
     subprocess.run(cmd, check=True, cwd=project_root())
 
 
-def run_ood(source: str, agent_dropout: float, out_dir: Path) -> None:
-    for metrics in sorted((out_dir / source).glob("*/metrics.json")):
-        record = json.loads(metrics.read_text())
-        ckpt = record.get("checkpoint")
-        if not ckpt:
-            raise FileNotFoundError(f"{metrics} names no checkpoint; rerun the '{source}' sweep")
-        run_dir = out_dir / "ood" / metrics.parent.name
+def checkpoint_of(metrics: Path) -> Path:
+    """The checkpoint a run's metrics.json names, also when the run directory has been moved since."""
+    ckpt = json.loads(metrics.read_text()).get("checkpoint")
+    if not ckpt:
+        raise FileNotFoundError(f"{metrics} names no checkpoint; rerun that training")
+    path = Path(ckpt)
+    if not path.is_file():
+        path = metrics.parent / "checkpoints" / path.name
+    if not path.is_file():
+        raise FileNotFoundError(f"checkpoint {ckpt} of {metrics} is gone (also not in {path.parent})")
+    return path
+
+
+def run_ood(name: str, source: str, agent_dropout: float, out_dir: Path) -> None:
+    runs = sorted((out_dir / source).glob("*/metrics.json"))
+    if not runs:
+        raise FileNotFoundError(f"no runs under {out_dir / source} to evaluate for '{name}'; run sweep '{source}' first")
+    for metrics in runs:
+        ckpt = checkpoint_of(metrics)
+        run_dir = out_dir / name / metrics.parent.name
         cmd = [sys.executable, "-m", "retrospect.eval", f"ckpt_path={ckpt}", f"eval.agent_dropout={agent_dropout}",
                f"hydra.run.dir={run_dir}"]  # fmt: skip
         log.info("ood: %s", " ".join(cmd))
@@ -50,16 +63,16 @@ def main(cfg: DictConfig) -> None:
     if cfg.stage not in ("run", "collect", "all"):
         raise ValueError(f"stage must be run, collect or all, got {cfg.stage!r}")
     extra = list(cfg.overrides)
+    unknown = [n for n in cfg.experiments if n not in cfg.sweeps and n not in cfg.ood]
+    if unknown:
+        raise KeyError(f"experiments {unknown} are neither sweeps ({list(cfg.sweeps)}) nor ood evaluations ({list(cfg.ood)})")
     if cfg.stage in ("run", "all"):
         for name in cfg.experiments:
-            if name == "ood":
-                continue
-            if name not in cfg.sweeps:
-                raise KeyError(f"experiment {name!r} is not in tables.yaml's sweeps ({list(cfg.sweeps)})")
-            run_sweep(name, list(cfg.sweeps[name]), extra, out_dir)
-        if "ood" in cfg.experiments:
-            ood = OmegaConf.to_container(cfg.ood)
-            run_ood(ood["from"], ood["agent_dropout"], out_dir)
+            if name in cfg.sweeps:
+                run_sweep(name, list(cfg.sweeps[name]), extra, out_dir)
+        for name in cfg.experiments:
+            if name in cfg.ood:
+                run_ood(name, cfg.ood[name], cfg.agent_dropout, out_dir)
     if cfg.stage in ("collect", "all"):
         path = collect_tables(out_dir)
         print(f"wrote {path}")

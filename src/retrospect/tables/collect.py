@@ -45,8 +45,9 @@ def main_table(recs: list[dict], title: str) -> str:
 def buffer_table(recs: list[dict]) -> str:
     heads = sorted({r["head"] for r in recs if r["head"] != "none"}, key=lambda h: HEAD_ORDER.get(h, 9))
     sizes = sorted({r["B"] for r in recs})
-    lines = ["### Buffer length ablation: final-step minADE", "", "| model | " + " | ".join(f"B={b}" for b in sizes) + " |",
-             "|---|" + "---|" * len(sizes)]  # fmt: skip
+    model = recs[0].get("model", "") if recs else ""
+    header = "| model | " + " | ".join(f"B={b}" for b in sizes) + " |"
+    lines = [f"### Buffer length ablation ({model}): final-step minADE", "", header, "|---|" + "---|" * len(sizes)]
     for h in heads:
         row = {r["B"]: r["minADE"][-1] for r in recs if r["head"] == h}
         lines.append(f"| {HEAD_LABEL[h]} | " + " | ".join(f"{row[b]:.3f}" if b in row else "-" for b in sizes) + " |")
@@ -72,22 +73,30 @@ def plot_steps(recs: list[dict], path: Path, title: str) -> None:
     plt.close(fig)
 
 
+TITLES = {
+    "main": "Closed-loop rollouts on the embedded SUMO data (nuScenes-like: 2 Hz, R=7), LAformer",
+    "main_gru": "Closed-loop rollouts on the embedded SUMO data, GRU predictor",
+    "ood": "Out-of-distribution: 10 % of the non-target agents dropped in every step, LAformer",
+    "ood_gru": "Out-of-distribution: 10 % of the non-target agents dropped in every step, GRU predictor",
+    "interaction": "INTERACTION (real drone recordings, 10 Hz, R=7 steps 0.5 s apart), LAformer",
+    "argoverse": "Argoverse-like SUMO profile (10 Hz, R=5, K=6), LAformer Argoverse preset",
+}
+
+
 def collect_tables(out_dir: Path) -> Path:
     records = load_records(out_dir)
     if not records:
         raise FileNotFoundError(f"no */*/metrics.json under {out_dir}: run `python -m retrospect.tables stage=run` first")
-    parts = ["# Results", ""]
-    if "main" in records:
-        parts.append(main_table(records["main"], "Closed-loop rollouts, embedded SUMO data (nuScenes-like)"))
-        plot_steps(records["main"], out_dir / "main_per_step.png", "minADE per rollout step")
-    if "ood" in records:
-        parts.append(main_table(records["ood"], "Out-of-distribution: 10 % of non-target agents dropped"))
-        plot_steps(records["ood"], out_dir / "ood_per_step.png", "OOD: minADE per rollout step")
-    if "buffer" in records or "main" in records:
-        recs = records.get("buffer", []) + [r for r in records.get("main", []) if r["head"] != "none"]
-        parts.append(buffer_table(recs))
-    if "argoverse" in records:
-        parts.append(main_table(records["argoverse"], "Argoverse-like SUMO profile (10 Hz, R=5, K=6)"))
+    parts = ["# Results", "", f"Collected from `{out_dir}` by `python -m retrospect.tables stage=collect`.", ""]
+    for name in sorted(records, key=lambda n: (n.startswith("buffer"), n)):
+        recs = records[name]
+        if name.startswith("buffer"):
+            main = records.get("main" + name[len("buffer"):], [])
+            parts.append(buffer_table(recs + [r for r in main if r["head"] != "none" and r["B"] not in {x["B"] for x in recs}]))
+            continue
+        title = TITLES.get(name, name)
+        parts.append(main_table(recs, title))
+        plot_steps(recs, out_dir / f"{name}_per_step.png", title.split(",")[0][:60])
     path = out_dir / "tables.md"
     path.write_text("\n".join(parts))
     return path

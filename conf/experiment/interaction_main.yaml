@@ -1,0 +1,22 @@
+# @package _global_
+# Real data: INTERACTION drone recordings (10 Hz, T_h=10, T_f=30, R=7 steps 0.5 s apart), LAformer nuScenes preset
+# with K=6, B=6. CPU recipe: one window every 20 s along each moving vehicle's track, 3 epochs.
+defaults:
+  - override /data: interaction
+  - override /model: laformer_nuscenes
+  - override /head: ret_c
+
+K: 6
+B: 6
+data:
+  source:
+    hop: 200
+    min_target_displacement: 1.0
+  limit_train: 3000
+  limit_val: 1000
+trainer:
+  max_epochs: 3
+optim:
+  lr: 1.0e-3
+  step_size: 2
+  gamma: 0.3

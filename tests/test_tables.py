@@ -1,0 +1,37 @@
+"""Tables from metrics.json files: the layout the sweeps write, relative gains, the buffer ablation."""
+
+from __future__ import annotations
+
+import json
+
+from retrospect.tables.collect import collect_tables
+
+
+def write_run(root, experiment, name, head, b, ade, model="LAformer"):
+    d = root / experiment / name
+    d.mkdir(parents=True)
+    rec = {"dataset": "sumo", "head": head, "model": model, "K": 5, "B": b, "R": 3, "split": "val",
+           "agent_dropout": 0.1 if experiment.startswith("ood") else 0.0, "minADE": ade,
+           "minFDE": [2 * a for a in ade], "MR": [0.5, 0.4, 0.3], "metric_conventions": {"min_criterion": "ADE"}}
+    (d / "metrics.json").write_text(json.dumps(rec))
+
+
+def test_collect_writes_main_ood_and_buffer_tables(tmp_path):
+    write_run(tmp_path, "main", "head=none", "none", 6, [1.0, 1.0, 1.0])
+    write_run(tmp_path, "main", "head=ret_c", "ret_c", 6, [1.0, 0.8, 0.7])
+    write_run(tmp_path, "ood", "head=ret_c", "ret_c", 6, [1.5, 1.1, 0.9])
+    write_run(tmp_path, "buffer", "B=1,head=ret_c", "ret_c", 1, [1.0, 0.9, 0.9])
+    text = collect_tables(tmp_path).read_text()
+    assert "| Ret-C | 5 | 6 | 0.700 | -30.0 % |" in text
+    assert "1.000 / 0.800 / 0.700" in text
+    assert "Out-of-distribution" in text and "| Ret-C | 5 | 6 | 0.900 |" in text
+    # the buffer table takes B=6 from the main sweep
+    assert "| B=1 | B=6 |" in text and "| Ret-C | 0.900 | 0.700 |" in text
+    assert (tmp_path / "main_per_step.png").stat().st_size > 5000
+
+
+def test_collect_without_runs_says_what_to_do(tmp_path):
+    import pytest
+
+    with pytest.raises(FileNotFoundError, match="stage=run"):
+        collect_tables(tmp_path)
