@@ -9,13 +9,13 @@ defaults:
 
 stage: all  # run | collect | all
 out_dir: ${paths.root}/outputs/tables
-experiments: [main, ood, buffer_gru]  # also: main_gru, ood_gru, buffer, interaction, argoverse
+experiments: [main, ood, main_gru, buffer_gru, ood_gru, interaction]  # also: buffer (LAformer), argoverse
 overrides: []  # appended to every training run, e.g. ["trainer.max_epochs=2", "data.limit_train=200"]
 sweeps:
   main: ["experiment=sumo_main", "head=none,ret_s,ret_c"]  # LAformer, K=5, B=6 (paper Table I / Fig. 1)
   buffer: ["experiment=sumo_main", "head=ret_s,ret_c", "B=1,2,4"]  # paper Table III (with LAformer)
   main_gru: ["experiment=sumo_gru", "head=none,ret_s,ret_c"]
-  buffer_gru: ["experiment=sumo_gru", "head=ret_s,ret_c", "B=1,2,4,6"]  # the cheap buffer ablation
+  buffer_gru: ["experiment=sumo_gru", "head=ret_s,ret_c", "B=1,2,4"]  # the cheap buffer ablation (B=6: main_gru)
   interaction: ["experiment=interaction_main", "head=none,ret_c"]  # real data
   argoverse: ["experiment=sumo_av_main", "head=none,ret_s,ret_c"]  # paper Table II setting (10 Hz, R=5, K=6)
 ood:  # evaluation name -> the sweep whose checkpoints it evaluates with agent dropout (paper Fig. 4)

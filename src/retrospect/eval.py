@@ -47,6 +47,7 @@ def run(cfg: DictConfig, overrides: list[str] | None = None) -> dict:
     if cfg.split != "val":
         raise RetrospectError(f"split={cfg.split!r}: the sources provide 'train' and 'val'; evaluate on 'val'")
     system = ClosedLoopSystem.load_from_checkpoint(str(ckpt), map_location="cpu")
+    system.blank_buffer = cfg.eval.blank_buffer
     data_cfg = data_config_for_eval(cfg, system, overrides or [])
     datamodule = build_datamodule(data_cfg, cfg.eval.agent_dropout, cfg.eval.agent_dropout_seed)
     output_dir = cfg.paths.output_dir
@@ -54,6 +55,7 @@ def run(cfg: DictConfig, overrides: list[str] | None = None) -> dict:
     trainer.test(system, datamodule=datamodule, verbose=False)
     record = result_record(OmegaConf.merge(cfg, {"data": data_cfg}), system, cfg.split, "test",
                            cfg.eval.agent_dropout, str(ckpt))  # fmt: skip
+    record["blank_buffer"] = cfg.eval.blank_buffer
     path = write_metrics_json(Path(output_dir) / "metrics.json", record)
     log.info("%s minADE per step %s -> %s", record["head"], [round(v, 3) for v in record["minADE"]], path)
     print(f"run directory: {output_dir}")

@@ -92,6 +92,7 @@ class SystemConfig:
 class EvalConfig:
     agent_dropout: float = 0.0
     agent_dropout_seed: int = 0
+    blank_buffer: bool = False  # diagnostic: hide the error buffer from the head at every step
 
 
 @dataclass
@@ -160,7 +161,7 @@ class TablesConfig:
 
     stage: str = "all"
     out_dir: str = MISSING
-    experiments: list = field(default_factory=lambda: ["main", "ood", "buffer_gru"])
+    experiments: list = field(default_factory=lambda: ["main", "ood", "main_gru", "buffer_gru", "ood_gru", "interaction"])
     overrides: list = field(default_factory=list)
     sweeps: dict = field(default_factory=dict)
     ood: dict = field(default_factory=dict)

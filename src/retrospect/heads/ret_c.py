@@ -1,6 +1,10 @@
 """Ret-C: the current prediction's modes cross-attend to the error tokens, then a linear layer to T_f x 2 offsets
 per mode. Seeing the new prediction lets the head tell "similar to before, expect the same error" from "new
-manoeuvre, the old error says less"."""
+manoeuvre, the old error says less".
+
+Only cross-attention, as in the paper: the modes do not attend to each other, so with an empty buffer the head can
+only apply a per-mode function of that mode's own trajectory (a refinement), never reshuffle the mode set.
+"""
 
 from __future__ import annotations
 
@@ -11,14 +15,28 @@ from retrospect.heads.base import ErrorTokenizer, RetrospectionHead, sinusoidal_
 from retrospect.heads.buffer import BufferView
 
 
+class CrossAttentionBlock(nn.Module):
+    """Pre-norm cross-attention from queries to memory, then a feed-forward layer, both residual."""
+
+    def __init__(self, dim: int, num_heads: int, dropout: float):
+        super().__init__()
+        self.norm_q, self.norm_m, self.norm_ff = nn.LayerNorm(dim), nn.LayerNorm(dim), nn.LayerNorm(dim)
+        self.attn = nn.MultiheadAttention(dim, num_heads, dropout=dropout, batch_first=True)
+        self.ff = nn.Sequential(nn.Linear(dim, 2 * dim), nn.ReLU(), nn.Dropout(dropout), nn.Linear(2 * dim, dim))
+
+    def forward(self, query: torch.Tensor, memory: torch.Tensor) -> torch.Tensor:
+        m = self.norm_m(memory)
+        query = query + self.attn(self.norm_q(query), m, m, need_weights=False)[0]
+        return query + self.ff(self.norm_ff(query))
+
+
 class RetC(RetrospectionHead):
     def __init__(self, future_len: int, buffer_size: int, dim: int = 64, num_heads: int = 4, num_layers: int = 1,
                  dropout: float = 0.0):  # fmt: skip
         super().__init__()
         self.tokenizer = ErrorTokenizer(future_len, dim)
         self.query = nn.Sequential(nn.Linear(future_len * 2, dim), nn.ReLU(), nn.Linear(dim, dim), nn.LayerNorm(dim))
-        layer = nn.TransformerDecoderLayer(dim, num_heads, 2 * dim, dropout, batch_first=True, norm_first=True)
-        self.decoder = nn.TransformerDecoder(layer, num_layers)
+        self.blocks = nn.ModuleList(CrossAttentionBlock(dim, num_heads, dropout) for _ in range(num_layers))
         self.out = nn.Linear(dim, future_len * 2)
         nn.init.zeros_(self.out.weight)
         nn.init.zeros_(self.out.bias)
@@ -29,5 +47,6 @@ class RetC(RetrospectionHead):
         memory = self.tokenizer(view)  # (S, B, D), encoded with ages 1..B
         # queries: the current modes at age 0 (the positional encoding puts "now" before the buffer's past)
         q = self.query(0.1 * loc.flatten(2)) + sinusoidal_encoding(torch.zeros(1, device=loc.device), self.dim)
-        out = self.decoder(q, memory)  # modes self-attend, then cross-attend to the errors
-        return self.out(out).view(s, k, self.future_len, 2)
+        for block in self.blocks:
+            q = block(q, memory)
+        return self.out(q).view(s, k, self.future_len, 2)

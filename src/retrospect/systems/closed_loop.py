@@ -67,6 +67,9 @@ class ClosedLoopSystem(L.LightningModule):
         self.val_metrics = RolloutDisplacementMetrics(num_steps=num_steps, k=num_modes, **metrics)
         self.test_metrics = RolloutDisplacementMetrics(num_steps=num_steps, k=num_modes, **metrics)
         self.results: dict[str, dict[str, list[float]]] = {}
+        # diagnostic (eval.blank_buffer): the head sees an empty buffer at every step, so what remains of its gain
+        # over the baseline is refinement of the current prediction, not retrospection
+        self.blank_buffer = False
 
     @property
     def head_name(self) -> str:
@@ -87,7 +90,10 @@ class ClosedLoopSystem(L.LightningModule):
         outs, views = [], []
         rows = torch.arange(s, device=loc.device)
         for step in range(r):
-            view = buffer.view(step) if step else ErrorBuffer.empty_view(s, self.buffer_size, f, loc.device, loc.dtype)
+            if step and not self.blank_buffer:
+                view = buffer.view(step)
+            else:
+                view = ErrorBuffer.empty_view(s, self.buffer_size, f, loc.device, loc.dtype)
             out = loc[:, step] + self.head(loc[:, step], view)
             outs.append(out)
             views.append(view)
