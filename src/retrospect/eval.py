@@ -51,7 +51,7 @@ def run(cfg: DictConfig, overrides: list[str] | None = None) -> dict:
     data_cfg = data_config_for_eval(cfg, system, overrides or [])
     datamodule = build_datamodule(data_cfg, cfg.eval.agent_dropout, cfg.eval.agent_dropout_seed)
     output_dir = cfg.paths.output_dir
-    trainer = build_trainer(OmegaConf.merge(cfg, {"callbacks": {}}), output_dir)
+    trainer = build_trainer(cfg, output_dir)  # no callbacks: evaluation writes no checkpoints
     trainer.test(system, datamodule=datamodule, verbose=False)
     record = result_record(OmegaConf.merge(cfg, {"data": data_cfg}), system, cfg.split, "test",
                            cfg.eval.agent_dropout, str(ckpt))  # fmt: skip
