@@ -21,4 +21,3 @@ seed: 0
 K: 5  # modes
 B: 6  # error buffer length (rollout steps)
 ckpt_path: null  # resume the whole training state from this checkpoint ("last" = this run dir's last.ckpt)
-test_after_fit: true

@@ -7,4 +7,4 @@ job:
   chdir: false
   config:
     override_dirname:
-      exclude_keys: [trainer.max_epochs, data.num_workers]
+      exclude_keys: [data.num_workers, trainer.enable_progress_bar]

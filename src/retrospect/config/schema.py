@@ -112,7 +112,6 @@ class TrainConfig:
     K: int = 5
     B: int = 6
     ckpt_path: Optional[str] = None
-    test_after_fit: bool = True
     optim: OptimConfig = field(default_factory=OptimConfig)
     metrics: MetricsConfig = field(default_factory=MetricsConfig)
     system: SystemConfig = field(default_factory=SystemConfig)

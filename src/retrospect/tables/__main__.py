@@ -25,8 +25,7 @@ register_configs()
 
 def run_sweep(name: str, overrides: list[str], extra: list[str], out_dir: Path) -> None:
     cmd = [sys.executable, "-m", "retrospect.train", "-m", *overrides, *extra,
-           f"hydra.sweep.dir={out_dir / name}", "hydra.sweep.subdir=${hydra.job.override_dirname}",
-           "test_after_fit=false"]  # fmt: skip
+           f"hydra.sweep.dir={out_dir / name}", "hydra.sweep.subdir=${hydra.job.override_dirname}"]  # fmt: skip
     log.info("sweep %s: %s", name, " ".join(cmd))
     subprocess.run(cmd, check=True, cwd=project_root())
 
