@@ -9,7 +9,7 @@ defaults:
 
 stage: all  # run | collect | all
 out_dir: ${paths.root}/outputs/tables
-experiments: [main, ood, main_gru, buffer_gru, ood_gru, interaction]  # also: buffer (LAformer), argoverse
+experiments: [main, ood, blank, main_gru, buffer_gru, ood_gru, blank_gru, interaction]  # also: buffer, argoverse
 overrides: []  # appended to every training run, e.g. ["trainer.max_epochs=2", "data.limit_train=200"]
 sweeps:
   main: ["experiment=sumo_main", "head=none,ret_s,ret_c"]  # LAformer, K=5, B=6 (paper Table I / Fig. 1)
@@ -22,6 +22,9 @@ ood:  # evaluation name -> the sweep whose checkpoints it evaluates with agent d
   ood: main
   ood_gru: main_gru
 agent_dropout: 0.1
+blank:  # diagnostic: the same checkpoints with the buffer hidden at every step (what is left is refinement)
+  blank: main
+  blank_gru: main_gru
 hydra:
   run:
     dir: ${out_dir}/.hydra_tables/${now:%Y-%m-%d_%H-%M-%S}

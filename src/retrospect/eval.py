@@ -53,8 +53,8 @@ def run(cfg: DictConfig, overrides: list[str] | None = None) -> dict:
     output_dir = cfg.paths.output_dir
     trainer = build_trainer(cfg, output_dir)  # no callbacks: evaluation writes no checkpoints
     trainer.test(system, datamodule=datamodule, verbose=False)
-    record = result_record(OmegaConf.merge(cfg, {"data": data_cfg}), system, cfg.split, "test",
-                           cfg.eval.agent_dropout, str(ckpt))  # fmt: skip
+    record = result_record(cfg, system, cfg.split, "test", cfg.eval.agent_dropout, str(ckpt))
+    record["dataset"] = data_cfg.name  # the evaluated data, which may differ from the composed default
     record["blank_buffer"] = cfg.eval.blank_buffer
     path = write_metrics_json(Path(output_dir) / "metrics.json", record)
     log.info("%s minADE per step %s -> %s", record["head"], [round(v, 3) for v in record["minADE"]], path)

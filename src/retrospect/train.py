@@ -16,15 +16,18 @@ from omegaconf import DictConfig, OmegaConf
 
 from retrospect.config.schema import project_root, register_configs
 from retrospect.systems.closed_loop import ClosedLoopSystem
+from retrospect.utils.checkpoints import allow_config_types
 from retrospect.utils.run_info import write_metrics_json
 
 log = logging.getLogger("retrospect.train")
 register_configs()
+allow_config_types()
 CONFIG_DIR = str(Path(project_root()) / "conf")
 
 
 def build_system(cfg: DictConfig) -> ClosedLoopSystem:
-    c = lambda node: OmegaConf.to_container(node, resolve=True)  # noqa: E731
+    # plain builtins only (enums as strings), so checkpoints load under torch's weights_only unpickler
+    c = lambda node: OmegaConf.to_container(node, resolve=True, enum_to_str=True)  # noqa: E731
     return ClosedLoopSystem(
         model=c(cfg.model),
         head=c(cfg.head),

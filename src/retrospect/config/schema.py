@@ -160,11 +160,14 @@ class TablesConfig:
 
     stage: str = "all"
     out_dir: str = MISSING
-    experiments: list = field(default_factory=lambda: ["main", "ood", "main_gru", "buffer_gru", "ood_gru", "interaction"])
+    experiments: list = field(
+        default_factory=lambda: ["main", "ood", "blank", "main_gru", "buffer_gru", "ood_gru", "blank_gru", "interaction"]
+    )
     overrides: list = field(default_factory=list)
     sweeps: dict = field(default_factory=dict)
     ood: dict = field(default_factory=dict)
     agent_dropout: float = 0.1
+    blank: dict = field(default_factory=dict)
     paths: PathsConfig = field(default_factory=PathsConfig)
 
 

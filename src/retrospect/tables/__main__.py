@@ -43,16 +43,17 @@ def checkpoint_of(metrics: Path) -> Path:
     return path
 
 
-def run_ood(name: str, source: str, agent_dropout: float, out_dir: Path) -> None:
+def run_evals(name: str, source: str, eval_overrides: list[str], out_dir: Path) -> None:
+    """Evaluate every checkpoint of sweep ``source`` with ``eval_overrides`` into ``<out_dir>/<name>/``."""
     runs = sorted((out_dir / source).glob("*/metrics.json"))
     if not runs:
         raise FileNotFoundError(f"no runs under {out_dir / source} to evaluate for '{name}'; run sweep '{source}' first")
     for metrics in runs:
         ckpt = checkpoint_of(metrics)
         run_dir = out_dir / name / metrics.parent.name
-        cmd = [sys.executable, "-m", "retrospect.eval", f"ckpt_path={ckpt}", f"eval.agent_dropout={agent_dropout}",
-               f"hydra.run.dir={run_dir}"]  # fmt: skip
-        log.info("ood: %s", " ".join(cmd))
+        cmd = [sys.executable, "-m", "retrospect.eval", f"ckpt_path='{ckpt}'", *eval_overrides,
+               f"hydra.run.dir='{run_dir}'"]  # fmt: skip
+        log.info("%s: %s", name, " ".join(cmd))
         subprocess.run(cmd, check=True, cwd=project_root())
 
 
@@ -62,16 +63,18 @@ def main(cfg: DictConfig) -> None:
     if cfg.stage not in ("run", "collect", "all"):
         raise ValueError(f"stage must be run, collect or all, got {cfg.stage!r}")
     extra = list(cfg.overrides)
-    unknown = [n for n in cfg.experiments if n not in cfg.sweeps and n not in cfg.ood]
+    evals = {name: (src, [f"eval.agent_dropout={cfg.agent_dropout}"]) for name, src in cfg.ood.items()}
+    evals.update({name: (src, ["eval.blank_buffer=true"]) for name, src in cfg.blank.items()})
+    unknown = [n for n in cfg.experiments if n not in cfg.sweeps and n not in evals]
     if unknown:
-        raise KeyError(f"experiments {unknown} are neither sweeps ({list(cfg.sweeps)}) nor ood evaluations ({list(cfg.ood)})")
+        raise KeyError(f"experiments {unknown} are neither sweeps ({list(cfg.sweeps)}) nor evaluations ({list(evals)})")
     if cfg.stage in ("run", "all"):
         for name in cfg.experiments:
             if name in cfg.sweeps:
                 run_sweep(name, list(cfg.sweeps[name]), extra, out_dir)
         for name in cfg.experiments:
-            if name in cfg.ood:
-                run_ood(name, cfg.ood[name], cfg.agent_dropout, out_dir)
+            if name in evals:
+                run_evals(name, *evals[name], out_dir)
     if cfg.stage in ("collect", "all"):
         path = collect_tables(out_dir)
         print(f"wrote {path}")

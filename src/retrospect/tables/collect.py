@@ -78,7 +78,10 @@ TITLES = {
     "main_gru": "Closed-loop rollouts on the embedded SUMO data, GRU predictor",
     "ood": "Out-of-distribution: 10 % of the non-target agents dropped in every step, LAformer",
     "ood_gru": "Out-of-distribution: 10 % of the non-target agents dropped in every step, GRU predictor",
+    "blank": "Diagnostic: the same LAformer checkpoints with the error buffer hidden at every step",
+    "blank_gru": "Diagnostic: the same GRU checkpoints with the error buffer hidden at every step",
     "interaction": "INTERACTION (real drone recordings, 10 Hz, R=7 steps 0.5 s apart), LAformer",
+    "interaction_eval": "INTERACTION (real drone recordings, 10 Hz, R=7 steps 0.5 s apart), LAformer, K=6",
     "argoverse": "Argoverse-like SUMO profile (10 Hz, R=5, K=6), LAformer Argoverse preset",
 }
 
