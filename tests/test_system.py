@@ -107,3 +107,21 @@ def test_head_none_is_the_open_loop_model(tmp_path):
     s, r = batch.num_scenarios, batch.num_steps
     torch.testing.assert_close(final, pred.loc.view(s, r, *pred.loc.shape[1:]))
     assert views == []
+
+
+def test_head_loss_can_be_kept_from_the_predictor(tmp_path):
+    dm = datamodule(tmp_path)
+    dm.setup()
+    batch = next(iter(dm.train_dataloader()))
+    sys_ = system("ret_c", **{"system.head_trains_predictor": "false"})
+    torch.nn.init.normal_(sys_.head.out.weight, std=0.1)
+    losses, pred, _ = sys_.losses(batch)
+    grads = torch.autograd.grad(losses["total"], list(sys_.predictor.parameters()), allow_unused=True)
+    from retrospect.models.base import StepInputs
+
+    own = sys_.predictor.loss(sys_.predictor(StepInputs.from_batch(batch)), StepInputs.from_batch(batch))["total"]
+    ref = torch.autograd.grad(own, list(sys_.predictor.parameters()), allow_unused=True)
+    for g, r in zip(grads, ref):
+        if r is not None:
+            torch.testing.assert_close(g, r)
+    assert losses["head/reg"].requires_grad  # the head itself still learns

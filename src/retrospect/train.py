@@ -39,6 +39,7 @@ def build_system(cfg: DictConfig) -> ClosedLoopSystem:
         metrics=c(cfg.metrics),
         buffer=c(cfg.system.buffer),
         head_loss_weight=cfg.system.head_loss_weight,
+        head_trains_predictor=cfg.system.head_trains_predictor,
         figure_every_n_epochs=cfg.system.figure_every_n_epochs,
         data_name=cfg.data.name,
         data_config=c(cfg.data),

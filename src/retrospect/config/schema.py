@@ -84,6 +84,7 @@ class BufferConfig:
 @dataclass
 class SystemConfig:
     head_loss_weight: float = 1.0
+    head_trains_predictor: bool = True  # False: the head's loss does not reach the predictor (a clean control)
     figure_every_n_epochs: int = 3
     buffer: BufferConfig = field(default_factory=BufferConfig)
 

@@ -49,6 +49,7 @@ class ClosedLoopSystem(L.LightningModule):
         metrics: dict,
         buffer: dict,
         head_loss_weight: float = 1.0,
+        head_trains_predictor: bool = True,
         figure_every_n_epochs: int = 5,
         data_name: str = "",
         data_config: Optional[dict] = None,
@@ -59,6 +60,8 @@ class ClosedLoopSystem(L.LightningModule):
         head_args = {k: v for k, v in (head or {}).items() if k != "name"}
         self.head = instantiate(head_args) if head_args.get("_target_") else None
         self.buffer_size, self.num_modes, self.future_len = buffer_size, num_modes, future_len
+        # False: the head's loss stops at the prediction, so the predictor trains exactly as in the baseline
+        self.head_trains_predictor = head_trains_predictor
         self.store_prediction = buffer.get("store", "most_likely")
         self.detach_buffer = bool(buffer.get("detach", True))
         if self.store_prediction not in ("most_likely", "best"):
@@ -85,6 +88,8 @@ class ClosedLoopSystem(L.LightningModule):
         loc = pred.loc.view(s, r, k, f, 2)
         if self.head is None:
             return pred, loc, []
+        if not self.head_trains_predictor:
+            loc = loc.detach()
         probs = pred.probs.view(s, r, k).detach()
         buffer = ErrorBuffer(self.buffer_size, batch.transforms, batch.stride)
         outs, views = [], []
@@ -119,8 +124,10 @@ class ClosedLoopSystem(L.LightningModule):
             # the corrected output is scored like the predictor's own: best-mode Laplace NLL + soft mode targets
             s, r, k, f, _ = final.shape
             valid = inputs.target_future_valid
-            parts = multimodal_laplace_loss(final.reshape(s * r, k, f, 2), pred.scale, pred.logits,
-                                            inputs.target_future, valid)  # fmt: skip
+            scale, logits = pred.scale, pred.logits
+            if not self.head_trains_predictor:
+                scale, logits = scale.detach(), logits.detach()
+            parts = multimodal_laplace_loss(final.reshape(s * r, k, f, 2), scale, logits, inputs.target_future, valid)
             has_target = valid.any(-1)
             losses["head/reg"] = sample_mean(parts["reg"], has_target)
             losses["head/cls"] = sample_mean(parts["cls"], has_target)
