@@ -125,3 +125,17 @@ def test_head_loss_can_be_kept_from_the_predictor(tmp_path):
         if r is not None:
             torch.testing.assert_close(g, r)
     assert losses["head/reg"].requires_grad  # the head itself still learns
+
+
+def test_datamodule_rebuilds_a_corrupt_cache(tmp_path):
+    dm = datamodule(tmp_path)
+    dm.prepare_data()
+    split_dir = dm.split_dir("train")
+    n = len(dm.load_or_build("train"))
+    (split_dir / "tracks.npy").write_bytes(b"\x93NUMPY truncated")
+    (dm.split_dir("val") / "manifest.json").unlink()  # and a missing file in the other split
+    fresh = datamodule(tmp_path)
+    fresh.prepare_data()
+    fresh.setup()
+    assert len(fresh.stores["train"]) == n and len(fresh.stores["val"]) > 0
+    assert fresh.stores["train"][0].tracks.shape[1] == fresh.spec.window
