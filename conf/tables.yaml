@@ -17,7 +17,8 @@ sweeps:
   main_gru: ["experiment=sumo_gru", "head=none,ret_s,ret_c"]
   buffer_gru: ["experiment=sumo_gru", "head=ret_s,ret_c", "B=1,2,4"]  # the cheap buffer ablation (B=6: main_gru)
   interaction: ["experiment=interaction_main", "head=none,ret_c"]  # real data
-  argoverse: ["experiment=sumo_av_main", "head=none,ret_s,ret_c"]  # paper Table II setting (10 Hz, R=5, K=6)
+  argoverse: ["experiment=sumo_av_main", "head=none,ret_s,ret_c"]
+  control: ["experiment=sumo_main", "head=ret_c", "system.head_trains_predictor=false"]  # paper Table II setting (10 Hz, R=5, K=6)
 ood:  # evaluation name -> the sweep whose checkpoints it evaluates with agent dropout (paper Fig. 4)
   ood: main
   ood_gru: main_gru
@@ -25,6 +26,7 @@ agent_dropout: 0.1
 blank:  # diagnostic: the same checkpoints with the buffer hidden at every step (what is left is refinement)
   blank: main
   blank_gru: main_gru
+  blank_control: control
 hydra:
   run:
     dir: ${out_dir}/.hydra_tables/${now:%Y-%m-%d_%H-%M-%S}

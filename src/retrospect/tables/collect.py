@@ -81,6 +81,8 @@ TITLES = {
     "blank": "Diagnostic: the same LAformer checkpoints with the error buffer hidden at every step",
     "blank_gru": "Diagnostic: the same GRU checkpoints with the error buffer hidden at every step",
     "interaction": "INTERACTION (real drone recordings, 10 Hz, R=7 steps 0.5 s apart), LAformer",
+    "control": "Control: Ret-C whose loss does not reach the predictor (system.head_trains_predictor=false), LAformer",
+    "blank_control": "Diagnostic: the control checkpoint with the error buffer hidden at every step",
     "interaction_eval": "INTERACTION (real drone recordings, 10 Hz, R=7 steps 0.5 s apart), LAformer, K=6",
     "argoverse": "Argoverse-like SUMO profile (10 Hz, R=5, K=6), LAformer Argoverse preset",
 }
