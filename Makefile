@@ -29,7 +29,7 @@ train: setup ## train the default experiment (SUMO data is generated on first us
 eval: setup ## evaluate a checkpoint: make eval ARGS='ckpt_path=... eval.agent_dropout=0.1'
 	$(PY) -m retrospect.eval $(ARGS)
 
-data: setup ## build (or load) the data cache and print counts: make data ARGS='data=sumo_av +plot=rollout.png'
+data: setup ## build (or load) the data cache and print counts: make data ARGS='data=sumo_av plot=rollout.png'
 	$(PY) -m retrospect.data $(ARGS)
 
 test: setup ## run the test suite

@@ -52,7 +52,8 @@ def make_recording(num_agents: int = 8, num_steps: int = 60, dt: float = 0.5, se
     lanes = []
     for k in range(4):
         s = np.linspace(-100, 100, 41)
-        lanes.append(np.stack([s, np.full_like(s, -20 + 13 * k)], -1) if k % 2 == 0 else np.stack([np.full_like(s, -20 + 13 * k), s], -1))
+        offset = np.full_like(s, -20 + 13 * k)
+        lanes.append(np.stack([s, offset], -1) if k % 2 == 0 else np.stack([offset, s], -1))  # alternate x / y roads
     attrs = np.zeros((len(lanes), len(LANE_ATTRIBUTES)), np.float32)
     attrs[:, 1] = 13.9
     return Recording(
