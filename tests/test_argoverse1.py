@@ -3,7 +3,6 @@ bad input in the official CSV schema, the vector-map XML reader on generated map
 
 from __future__ import annotations
 
-import importlib
 import json
 import os
 from collections import Counter
@@ -375,17 +374,11 @@ def test_split_dirs_layout_and_unknown_split(tmp_path: Path):
 
 def test_hydra_configs_compose_to_a_50_frame_window(av1: Path):
     from hydra import compose, initialize_config_dir
-    from hydra.core.config_store import ConfigStore
     from hydra.utils import instantiate
 
     from retrospect.config.schema import register_configs
 
-    register_configs()  # SOURCE_SCHEMAS has "argoverse1"; storing it again keeps the test independent of that
-    ConfigStore.instance().store(
-        group="schema/source",
-        name="argoverse1",
-        node=importlib.import_module("retrospect.data.sources.argoverse1").CONFIG,
-    )
+    register_configs()  # stores every source schema, this one included
     base = ["+paths=default", "+seed=0", f"paths.shared_data={SHARED}", "paths.cache_dir=/tmp/c"]
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
         for name, steps in (("argoverse", 5), ("argoverse_openloop", 1)):

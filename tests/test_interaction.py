@@ -4,7 +4,6 @@ error paths, split by recording, rollouts against the spec, Lanelet2 map reading
 from __future__ import annotations
 
 import gzip
-import importlib
 import itertools
 import json
 import os
@@ -377,17 +376,11 @@ def test_lanelet_map_reader_on_a_generated_map(tmp_path: Path):
 # --------------------------------------------------------------------------------------------- Hydra config
 def test_hydra_config_composes_and_instantiates(interaction: Path):
     from hydra import compose, initialize_config_dir
-    from hydra.core.config_store import ConfigStore
     from hydra.utils import instantiate
 
     from retrospect.config.schema import register_configs
 
-    register_configs()  # SOURCE_SCHEMAS has "interaction"; storing it again keeps the test independent of that
-    ConfigStore.instance().store(
-        group="schema/source",
-        name="interaction",
-        node=importlib.import_module("retrospect.data.sources.interaction").CONFIG,
-    )
+    register_configs()  # stores every source schema, this one included
     over = [
         "+data=interaction",
         "+paths=default",

@@ -15,7 +15,7 @@ import lightning as L
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-from retrospect.config.schema import project_root, register_configs
+from retrospect.config.schema import register_configs
 from retrospect.errors import RetrospectError
 from retrospect.systems.closed_loop import ClosedLoopSystem
 from retrospect.train import CONFIG_DIR, build_datamodule, build_trainer, result_record
@@ -23,7 +23,6 @@ from retrospect.utils.run_info import write_metrics_json
 
 log = logging.getLogger("retrospect.eval")
 register_configs()
-assert project_root()
 
 
 def data_config_for_eval(cfg: DictConfig, system: ClosedLoopSystem, overrides: list[str]) -> DictConfig:
