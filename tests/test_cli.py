@@ -62,6 +62,27 @@ def test_eval_reproduces_training_validation_and_runs_ood(trained):
     ood = json.loads((ood_dir / "metrics.json").read_text())
     assert ood["agent_dropout"] == 0.1 and len(ood["minADE"]) == 7
     assert ood["minADE"] != record["minADE"]
+    near_dir = tmp / "ood_nearest"
+    run("retrospect.eval", f"ckpt_path={ckpt}", f"hydra.run.dir={near_dir}", "logger=none", "eval=ood_nearest")
+    near = json.loads((near_dir / "metrics.json").read_text())
+    assert near["agent_dropout_select"] == "nearest" and near["minADE"] not in (record["minADE"], ood["minADE"])
+
+
+def test_second_stage_trains_a_head_on_the_frozen_predictor(trained):
+    tmp, run_dir = trained
+    ckpt = run_dir / "checkpoints" / "last.ckpt"
+    out = tmp / "stage2"
+    run("retrospect.train", "experiment=quick", "head=ret_s", "B=3", "trainer.max_epochs=1", "logger=none",
+        "trainer.enable_progress_bar=false", "system.freeze_predictor=true", f"system.predictor_checkpoint={ckpt}",
+        f"paths.cache_dir={tmp / 'cache'}", f"hydra.run.dir={out}", "data.limit_train=64", "data.limit_val=32",
+        *TINY_SUMO)  # fmt: skip
+    import torch
+
+    first = torch.load(ckpt, map_location="cpu", weights_only=True)["state_dict"]
+    second = torch.load(out / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=True)["state_dict"]
+    pred_keys = [k for k in first if k.startswith("predictor.")]
+    assert pred_keys and all(torch.equal(first[k], second[k]) for k in pred_keys)
+    assert json.loads((out / "metrics.json").read_text())["head"] == "ret_s"
 
 
 def test_data_command_prints_counts_and_draws(trained, tmp_path):

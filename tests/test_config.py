@@ -110,3 +110,14 @@ def test_top_level_b_and_k_flow_into_nodes(tmp_path):
     cfg = resolved(compose_train(["B=2", "K=6", "head=ret_s", "data=sumo_av"]), tmp_path)
     assert cfg.head.buffer_size == 2 and cfg.head.future_len == cfg.data.future == 30
     assert cfg.model.num_modes == 6
+
+
+def test_second_stage_experiment_demands_the_baseline_checkpoint():
+    from omegaconf.errors import MissingMandatoryValue
+
+    from retrospect.train import build_system
+
+    cfg = compose_train(["experiment=sumo_retro"])
+    assert cfg.system.freeze_predictor and cfg.head.name == "ret_c"
+    with pytest.raises(MissingMandatoryValue, match="predictor_checkpoint"):
+        build_system(cfg)

@@ -15,7 +15,7 @@ from retrospect.data.lanes import resample_polyline, segment_lanes
 from retrospect.data.rollout import DiscardCounter, RolloutSpec, build_rollout, cut_rollouts
 from retrospect.data.scenario import Scenario
 from retrospect.data.store import RolloutStore, write_store
-from retrospect.data.transforms import AgentDropout
+from retrospect.data.transforms import AgentDropout, closest_approach
 from retrospect.errors import BatchValidationError, CacheError, ScenarioValidationError
 
 SPEC = RolloutSpec(history=4, future=12, steps=7, stride=1, max_lanes=40)
@@ -181,3 +181,22 @@ def test_batch_shapes_and_validate():
     with pytest.raises(BatchValidationError, match="target_future_valid|target_future"):
         bad.validate()
     assert isinstance(batch, RolloutBatch)
+
+
+def test_nearest_agent_dropout_removes_the_agents_closest_to_the_target():
+    (s, *_), _ = samples(make_recording(num_agents=21, gaps=False))
+    approach = closest_approach(s)
+    assert approach.shape == (s.num_agents - 1,) and np.isfinite(approach).all()
+    drop = AgentDropout(0.1, seed=3, select="nearest")
+    dropped = drop.dropped(s)
+    assert 0 not in dropped and len(dropped) in (1, 2, 3)
+    # every dropped agent comes at least as close to the target as every kept one
+    kept = np.setdiff1d(np.arange(1, s.num_agents), dropped)
+    assert approach[dropped - 1].max() <= approach[kept - 1].min()
+    # an agent never tracked together with the target is never "nearest"
+    s2 = dataclasses.replace(s, valid=s.valid.copy())
+    nearest = int(np.argmin(approach)) + 1
+    s2.valid[nearest] &= ~s2.valid[0]
+    assert nearest not in AgentDropout(0.1, seed=3, select="nearest").dropped(s2)
+    with pytest.raises(ValueError, match="select must be one of"):
+        AgentDropout(0.1, select="farthest")

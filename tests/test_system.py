@@ -139,3 +139,73 @@ def test_datamodule_rebuilds_a_corrupt_cache(tmp_path):
     fresh.setup()
     assert len(fresh.stores["train"]) == n and len(fresh.stores["val"]) > 0
     assert fresh.stores["train"][0].tracks.shape[1] == fresh.spec.window
+
+
+def test_two_stage_head_trains_on_a_frozen_baseline_predictor(tmp_path):
+    L.seed_everything(0)
+    dm = datamodule(tmp_path)
+    baseline = system("none")
+    trainer(tmp_path / "stage1", enable_checkpointing=True,
+            callbacks=[ModelCheckpoint(dirpath=tmp_path / "ckpt", save_last=True)]).fit(baseline, datamodule=dm)  # fmt: skip
+    ckpt = tmp_path / "ckpt" / "last.ckpt"
+    stage2 = system("ret_c", **{"system.freeze_predictor": "true", "system.predictor_checkpoint": f"'{ckpt}'"})
+    head_before = {k: v.clone() for k, v in stage2.head.state_dict().items()}
+    trainer(tmp_path / "stage2").fit(stage2, datamodule=dm)
+    # the predictor is exactly the baseline's, untouched by training; only the head moved
+    for k, v in baseline.predictor.state_dict().items():
+        torch.testing.assert_close(stage2.predictor.state_dict()[k], v, rtol=0, atol=0)
+    assert any(not torch.equal(v, head_before[k]) for k, v in stage2.head.state_dict().items())
+    assert not stage2.predictor.training and stage2.head.training  # frozen predictor stays in eval mode
+    assert all(not p.requires_grad for p in stage2.predictor.parameters())
+    assert len(stage2.prediction_cache) == 3 * 8  # every training sample seen (3 batches of 8) is cached
+
+
+def test_predictor_checkpoint_errors_name_the_problem(tmp_path):
+    from retrospect.utils.checkpoints import PredictorCheckpointError
+
+    missing = system("ret_c", **{"system.freeze_predictor": "true", "system.predictor_checkpoint": "/nope.ckpt"})
+    with pytest.raises(PredictorCheckpointError, match="does not exist; train the baseline first"):
+        missing.setup("fit")
+    L.seed_everything(0)
+    dm = datamodule(tmp_path)
+    baseline = system("none")
+    trainer(tmp_path, enable_checkpointing=True, max_steps=1,
+            callbacks=[ModelCheckpoint(dirpath=tmp_path / "ckpt", save_last=True)]).fit(baseline, datamodule=dm)  # fmt: skip
+    other = system("ret_c", K=2, **{"system.predictor_checkpoint": f"'{tmp_path / 'ckpt' / 'last.ckpt'}'"})
+    with pytest.raises(PredictorCheckpointError, match=r"different predictor: model keys \['num_modes'\]"):
+        other.setup("fit")
+    with pytest.raises(ValueError, match="freeze_predictor=true with head=none"):
+        system("none", **{"system.freeze_predictor": "true"})
+
+
+def test_frozen_predictions_are_cached_per_sample_and_checked(tmp_path):
+    from retrospect.models.base import StepInputs
+    from retrospect.systems.prediction_cache import PredictionCache, StalePredictionCacheError
+
+    dm = datamodule(tmp_path)
+    dm.setup()
+    batch = next(iter(dm.train_dataloader()))
+    assert len(set(batch.source_ids)) == batch.num_scenarios
+    predictor = system("none").predictor.eval()
+    calls = []
+
+    def run(b):
+        calls.append(1)
+        with torch.no_grad():
+            return predictor(StepInputs.from_batch(b))
+
+    cache = PredictionCache()
+    first = cache.predict(batch, run)
+    again = cache.predict(batch, run)
+    assert len(calls) == 1 and len(cache) == batch.num_scenarios
+    for name in ("loc", "scale", "logits"):
+        torch.testing.assert_close(getattr(again, name), getattr(first, name), rtol=0, atol=0)
+    # a reordered batch is served in its own order
+    order = torch.arange(batch.num_scenarios - 1, -1, -1)
+    flipped = type(batch)(**{**batch.__dict__, "target_future": batch.target_future[order],
+                             "source_ids": tuple(reversed(batch.source_ids))})  # fmt: skip
+    s, r = batch.num_scenarios, batch.num_steps
+    torch.testing.assert_close(cache.predict(flipped, run).loc.view(s, r, -1)[0], first.loc.view(s, r, -1)[-1])
+    changed = type(batch)(**{**batch.__dict__, "target_future": batch.target_future + 1.0})
+    with pytest.raises(StalePredictionCacheError, match="changed since its prediction was cached"):
+        cache.predict(changed, run)

@@ -35,3 +35,32 @@ def test_collect_without_runs_says_what_to_do(tmp_path):
 
     with pytest.raises(FileNotFoundError, match="stage=run"):
         collect_tables(tmp_path)
+
+
+def test_two_stage_sweeps_take_the_baseline_checkpoint(tmp_path):
+    import pytest
+
+    from retrospect.tables.__main__ import baseline_checkpoint, sweep_spec
+
+    assert sweep_spec("main", ["experiment=x", "head=none"]) == (["experiment=x", "head=none"], "main", None)
+    spec = {"overrides": ["head=ret_c"], "predictor_from": "main", "into": "main"}
+    assert sweep_spec("main_heads", spec) == (["head=ret_c"], "main", "main")
+    with pytest.raises(KeyError, match="sweep 'bad'"):
+        sweep_spec("bad", {"overides": []})
+    with pytest.raises(FileNotFoundError, match="expected one head=none run"):
+        baseline_checkpoint(tmp_path, "main")
+    write_run(tmp_path, "main", "head=none", "none", 6, [1.0, 1.0, 1.0])
+    write_run(tmp_path, "main", "head=ret_c", "ret_c", 6, [1.0, 0.8, 0.7])
+    ckpt = tmp_path / "main" / "head=none" / "checkpoints" / "last.ckpt"
+    ckpt.parent.mkdir()
+    ckpt.write_bytes(b"x")
+    meta = tmp_path / "main" / "head=none" / "metrics.json"
+    meta.write_text(json.dumps({**json.loads(meta.read_text()), "checkpoint": "/elsewhere/last.ckpt"}))
+    assert baseline_checkpoint(tmp_path, "main") == ckpt  # found next to its metrics.json after a move
+
+
+def test_tables_without_their_own_baseline_borrow_main(tmp_path):
+    write_run(tmp_path, "main", "head=none", "none", 6, [1.0, 1.0, 1.0])
+    write_run(tmp_path, "joint", "head=ret_s", "ret_s", 6, [1.0, 0.9, 0.8])
+    text = collect_tables(tmp_path).read_text()
+    assert "| Ret-S | 5 | 6 | 0.800 | -20.0 % |" in text

@@ -7,4 +7,4 @@ job:
   chdir: false
   config:
     override_dirname:
-      exclude_keys: [data.num_workers, trainer.enable_progress_bar]
+      exclude_keys: [data.num_workers, trainer.enable_progress_bar, system.predictor_checkpoint]

@@ -48,13 +48,14 @@ def run(cfg: DictConfig, overrides: list[str] | None = None) -> dict:
     system = ClosedLoopSystem.load_from_checkpoint(str(ckpt), map_location="cpu")
     system.blank_buffer = cfg.eval.blank_buffer
     data_cfg = data_config_for_eval(cfg, system, overrides or [])
-    datamodule = build_datamodule(data_cfg, cfg.eval.agent_dropout, cfg.eval.agent_dropout_seed)
+    datamodule = build_datamodule(data_cfg, cfg.eval.agent_dropout, cfg.eval.agent_dropout_seed, cfg.eval.agent_dropout_select)
     output_dir = cfg.paths.output_dir
     trainer = build_trainer(cfg, output_dir)  # no callbacks: evaluation writes no checkpoints
     trainer.test(system, datamodule=datamodule, verbose=False)
     record = result_record(cfg, system, cfg.split, "test", cfg.eval.agent_dropout, str(ckpt))
     record["dataset"] = data_cfg.name  # the evaluated data, which may differ from the composed default
     record["blank_buffer"] = cfg.eval.blank_buffer
+    record["agent_dropout_select"] = cfg.eval.agent_dropout_select
     path = write_metrics_json(Path(output_dir) / "metrics.json", record)
     log.info("%s minADE per step %s -> %s", record["head"], [round(v, 3) for v in record["minADE"]], path)
     print(f"run directory: {output_dir}")

@@ -40,16 +40,19 @@ def build_system(cfg: DictConfig) -> ClosedLoopSystem:
         buffer=c(cfg.system.buffer),
         head_loss_weight=cfg.system.head_loss_weight,
         head_trains_predictor=cfg.system.head_trains_predictor,
+        predictor_checkpoint=cfg.system.predictor_checkpoint,
+        freeze_predictor=cfg.system.freeze_predictor,
         figure_every_n_epochs=cfg.system.figure_every_n_epochs,
         data_name=cfg.data.name,
         data_config=c(cfg.data),
     )
 
 
-def build_datamodule(data_cfg: DictConfig | dict, agent_dropout: float = 0.0, agent_dropout_seed: int = 0):
+def build_datamodule(data_cfg: DictConfig | dict, agent_dropout: float = 0.0, agent_dropout_seed: int = 0,
+                     agent_dropout_select: str = "random"):  # fmt: skip
     data_cfg = OmegaConf.create(data_cfg) if isinstance(data_cfg, dict) else data_cfg
     return instantiate(data_cfg, agent_dropout=agent_dropout, agent_dropout_seed=agent_dropout_seed,
-                       _recursive_=False)  # fmt: skip
+                       agent_dropout_select=agent_dropout_select, _recursive_=False)  # fmt: skip
 
 
 def build_trainer(cfg: DictConfig, output_dir: str) -> L.Trainer:

@@ -39,6 +39,7 @@ class DataConfig:
     seed: int = 0
     agent_dropout: float = 0.0  # OOD evaluation: fraction of non-target agents dropped (val/test only)
     agent_dropout_seed: int = 0
+    agent_dropout_select: str = "random"
     limit_train: Optional[int] = None  # use only the first N training scenarios (None = all)
     limit_val: Optional[int] = None
     source: Any = MISSING
@@ -85,6 +86,8 @@ class BufferConfig:
 class SystemConfig:
     head_loss_weight: float = 1.0
     head_trains_predictor: bool = True  # False: the head's loss does not reach the predictor (a clean control)
+    predictor_checkpoint: Optional[str] = None  # start the predictor from this trained run's checkpoint
+    freeze_predictor: bool = False  # keep the predictor fixed: only the head trains (two-stage recipe)
     figure_every_n_epochs: int = 3
     buffer: BufferConfig = field(default_factory=BufferConfig)
 
@@ -93,6 +96,7 @@ class SystemConfig:
 class EvalConfig:
     agent_dropout: float = 0.0
     agent_dropout_seed: int = 0
+    agent_dropout_select: str = "random"  # which agents: random (paper) | nearest (those closest to the target)
     blank_buffer: bool = False  # diagnostic: hide the error buffer from the head at every step
 
 
@@ -161,14 +165,10 @@ class TablesConfig:
 
     stage: str = "all"
     out_dir: str = MISSING
-    experiments: list = field(
-        default_factory=lambda: ["main", "ood", "blank", "main_gru", "buffer_gru", "ood_gru", "blank_gru", "interaction"]
-    )
+    experiments: list = field(default_factory=list)
     overrides: list = field(default_factory=list)
-    sweeps: dict = field(default_factory=dict)
-    ood: dict = field(default_factory=dict)
-    agent_dropout: float = 0.1
-    blank: dict = field(default_factory=dict)
+    sweeps: dict = field(default_factory=dict)  # name -> overrides, or {overrides, into, predictor_from}
+    evals: dict = field(default_factory=dict)  # name -> [source sweep directory, eval overrides...]
     paths: PathsConfig = field(default_factory=PathsConfig)
 
 

@@ -32,6 +32,7 @@ class RolloutBatch:
     poses (S, R, 3) float  each step's frame (x, y, yaw) in the rollout frame
     transforms (S, R, R, 3, 3) float  [s, i, j] maps coordinates of step j's frame into step i's frame
     origin (S, 3) float64  the rollout frame in world coordinates
+    source_ids: the S samples' ``source_id`` (scenario and target), to trace a sample back to its source
     """
 
     agent_history: torch.Tensor
@@ -48,6 +49,7 @@ class RolloutBatch:
     transforms: torch.Tensor
     origin: torch.Tensor
     stride: int = 1
+    source_ids: tuple[str, ...] = ()
 
     @property
     def num_scenarios(self) -> int:
@@ -176,4 +178,5 @@ def collate_rollouts(samples: list[RolloutSample], spec: RolloutSpec) -> Rollout
         transforms=torch.from_numpy(np.stack([v["transforms"] for v in views])),
         origin=torch.from_numpy(np.stack([s.origin for s in samples])),
         stride=spec.stride,
+        source_ids=tuple(s.source_id for s in samples),
     )

@@ -86,6 +86,7 @@ class RolloutDataModule(L.LightningDataModule):
         seed: int = 0,
         agent_dropout: float = 0.0,
         agent_dropout_seed: int = 0,
+        agent_dropout_select: str = "random",
         limit_train: Optional[int] = None,
         limit_val: Optional[int] = None,
     ):
@@ -106,7 +107,7 @@ class RolloutDataModule(L.LightningDataModule):
         self.cache_dir = Path(cache_dir)
         self.batch_size, self.eval_batch_size, self.num_workers = batch_size, eval_batch_size, num_workers
         self.seed = seed
-        self.agent_dropout = AgentDropout(agent_dropout, agent_dropout_seed)
+        self.agent_dropout = AgentDropout(agent_dropout, agent_dropout_seed, agent_dropout_select)
         self.limit_train, self.limit_val = limit_train, limit_val
         self.stores: dict[str, RolloutStore] = {}
 

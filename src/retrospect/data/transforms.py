@@ -10,6 +10,18 @@ import numpy as np
 from retrospect.data.rollout import RolloutSample
 
 
+SELECTIONS = ("random", "nearest")
+
+
+def closest_approach(sample: RolloutSample) -> np.ndarray:
+    """(A-1,) each non-target agent's smallest distance to the target over the frames where both are tracked
+    (inf if never at the same time)."""
+    xy = sample.tracks[..., :2]
+    both = sample.valid[1:] & sample.valid[:1]
+    dist = np.linalg.norm(xy[1:] - xy[:1], axis=-1)
+    return np.where(both, dist, np.inf).min(axis=1, initial=np.inf)
+
+
 @dataclasses.dataclass(frozen=True)
 class AgentDropout:
     """Out-of-distribution evaluation (paper, Sec. IV-4): drop a fraction ``p`` of the non-target agents.
@@ -18,14 +30,21 @@ class AgentDropout:
     system that never detects them. The draw depends only on (seed, sample id), so it is reproducible and
     independent of loader order. The count is ``floor(p*n)`` plus one more with probability ``frac(p*n)``, so the
     expected fraction is exactly ``p`` even for scenes with few agents.
+
+    ``select="random"`` picks which agents uniformly (the paper's setting); ``select="nearest"`` drops the agents
+    that come closest to the target during the rollout (a perception failure that hides the relevant vehicles,
+    e.g. the leader: a random 10 % of a large scene mostly removes vehicles that never interact with the target).
     """
 
     p: float
     seed: int = 0
+    select: str = "random"
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.p <= 1.0:
             raise ValueError(f"AgentDropout: p must lie in [0, 1], got {self.p}")
+        if self.select not in SELECTIONS:
+            raise ValueError(f"AgentDropout: select must be one of {SELECTIONS}, got {self.select!r}")
 
     def dropped(self, sample: RolloutSample) -> np.ndarray:
         """Indices (into the sample's agents, never 0 = target) that are dropped."""
@@ -35,6 +54,8 @@ class AgentDropout:
         rng = np.random.default_rng([self.seed, zlib.crc32(sample.source_id.encode())])
         expected = self.p * n
         count = int(np.floor(expected)) + int(rng.random() < expected - np.floor(expected))
+        if self.select == "nearest":
+            return 1 + np.sort(np.argsort(closest_approach(sample), kind="stable")[:count])
         return 1 + np.sort(rng.choice(n, size=count, replace=False))
 
     def __call__(self, sample: RolloutSample) -> RolloutSample:

@@ -19,6 +19,8 @@ from retrospect.heads.buffer import BufferView, ErrorBuffer
 from retrospect.losses.laplace import multimodal_laplace_loss, sample_mean
 from retrospect.metrics.displacement import RolloutDisplacementMetrics
 from retrospect.models.base import Prediction, Predictor, StepInputs
+from retrospect.systems.prediction_cache import PredictionCache
+from retrospect.utils.checkpoints import load_predictor_weights
 
 log = logging.getLogger(__name__)
 
@@ -50,6 +52,8 @@ class ClosedLoopSystem(L.LightningModule):
         buffer: dict,
         head_loss_weight: float = 1.0,
         head_trains_predictor: bool = True,
+        predictor_checkpoint: Optional[str] = None,
+        freeze_predictor: bool = False,
         figure_every_n_epochs: int = 5,
         data_name: str = "",
         data_config: Optional[dict] = None,
@@ -62,6 +66,14 @@ class ClosedLoopSystem(L.LightningModule):
         self.buffer_size, self.num_modes, self.future_len = buffer_size, num_modes, future_len
         # False: the head's loss stops at the prediction, so the predictor trains exactly as in the baseline
         self.head_trains_predictor = head_trains_predictor
+        # two-stage recipe: a trained baseline's predictor (predictor_checkpoint), kept fixed, under a head that
+        # alone trains; the baseline it is compared with is then exactly the same predictor
+        self.freeze_predictor = freeze_predictor
+        if freeze_predictor:
+            if self.head is None:
+                raise ValueError("system.freeze_predictor=true with head=none leaves nothing to train; pick a head")
+            self.predictor.requires_grad_(False).eval()
+        self.prediction_cache = PredictionCache()  # training samples' outputs of a frozen predictor (not saved)
         self.store_prediction = buffer.get("store", "most_likely")
         self.detach_buffer = bool(buffer.get("detach", True))
         if self.store_prediction not in ("most_likely", "best"):
@@ -78,12 +90,31 @@ class ClosedLoopSystem(L.LightningModule):
     def head_name(self) -> str:
         return (self.hparams.head or {}).get("name", "none")
 
+    def setup(self, stage: str) -> None:
+        # fit only: a resumed run's checkpoint is restored after this hook and overrides these weights, and
+        # load_from_checkpoint never calls it (the checkpoint holds the predictor already)
+        if stage == "fit" and self.hparams.predictor_checkpoint:
+            load_predictor_weights(self.predictor, self.hparams.predictor_checkpoint, self.hparams.model)
+
+    def train(self, mode: bool = True) -> "ClosedLoopSystem":
+        super().train(mode)
+        if self.freeze_predictor:
+            self.predictor.eval()  # a frozen predictor always behaves as at evaluation (e.g. no dropout)
+        return self
+
     # ---- the rollout -------------------------------------------------------------------------------------------
     def rollout(self, batch: RolloutBatch) -> tuple[Prediction, torch.Tensor, list[BufferView]]:
         """-> (raw prediction over S*R samples, final loc (S, R, K, F, 2), the buffer views the head saw)."""
         s, r = batch.num_scenarios, batch.num_steps
         inputs = StepInputs.from_batch(batch)
-        pred = self.predictor(inputs)
+        if self.freeze_predictor:
+            with torch.no_grad():
+                if self.training:  # training samples only: evaluation may perturb the inputs (agent dropout)
+                    pred = self.prediction_cache.predict(batch, lambda b: self.predictor(inputs))
+                else:
+                    pred = self.predictor(inputs)
+        else:
+            pred = self.predictor(inputs)
         k, f = pred.loc.shape[1:3]
         loc = pred.loc.view(s, r, k, f, 2)
         if self.head is None:
@@ -118,14 +149,17 @@ class ClosedLoopSystem(L.LightningModule):
     def losses(self, batch: RolloutBatch) -> tuple[dict[str, torch.Tensor], Prediction, torch.Tensor]:
         pred, final, _ = self.rollout(batch)
         inputs = StepInputs.from_batch(batch)
-        losses = {f"model/{k}": v for k, v in self.predictor.loss(pred, inputs).items()}
-        total = losses["model/total"]
+        if self.freeze_predictor:  # nothing of the predictor trains: its loss would only cost time
+            losses, total = {}, torch.zeros((), device=final.device)
+        else:
+            losses = {f"model/{k}": v for k, v in self.predictor.loss(pred, inputs).items()}
+            total = losses["model/total"]
         if self.head is not None:
             # the corrected output is scored like the predictor's own: best-mode Laplace NLL + soft mode targets
             s, r, k, f, _ = final.shape
             valid = inputs.target_future_valid
             scale, logits = pred.scale, pred.logits
-            if not self.head_trains_predictor:
+            if not self.head_trains_predictor or self.freeze_predictor:
                 scale, logits = scale.detach(), logits.detach()
             parts = multimodal_laplace_loss(final.reshape(s * r, k, f, 2), scale, logits, inputs.target_future, valid)
             has_target = valid.any(-1)
@@ -199,6 +233,7 @@ class ClosedLoopSystem(L.LightningModule):
 
     def configure_optimizers(self) -> Any:
         o = self.hparams.optim
-        optimizer = torch.optim.Adam(self.parameters(), lr=o["lr"], weight_decay=o.get("weight_decay", 0.0))
+        trainable = [p for p in self.parameters() if p.requires_grad]
+        optimizer = torch.optim.Adam(trainable, lr=o["lr"], weight_decay=o.get("weight_decay", 0.0))
         scheduler = torch.optim.lr_scheduler.StepLR(optimizer, step_size=o["step_size"], gamma=o["gamma"])
         return {"optimizer": optimizer, "lr_scheduler": {"scheduler": scheduler, "interval": "epoch"}}

@@ -1,7 +1,8 @@
 """``python -m retrospect.tables`` (``make reproduce-tables``): run the paper's experiments and tabulate them.
 
 Stage ``run`` launches each sweep as a Hydra multirun of ``retrospect.train`` into ``<out_dir>/<experiment>/``
-and, for ``ood``, ``retrospect.eval`` with agent dropout on every checkpoint of the ``from`` sweep. Stage
+(a two-stage sweep first looks up its predictor: the ``head=none`` run of another sweep), then each evaluation:
+``retrospect.eval`` with its overrides (agent dropout, blank buffer) on every checkpoint of its source sweep. Stage
 ``collect`` reads every ``metrics.json`` under ``out_dir`` and writes ``<out_dir>/tables.md`` and a per-step plot.
 """
 
@@ -14,7 +15,7 @@ import sys
 from pathlib import Path
 
 import hydra
-from omegaconf import DictConfig
+from omegaconf import DictConfig, ListConfig
 
 from retrospect.config.schema import project_root, register_configs
 from retrospect.tables.collect import collect_tables
@@ -23,9 +24,31 @@ log = logging.getLogger("retrospect.tables")
 register_configs()
 
 
-def run_sweep(name: str, overrides: list[str], extra: list[str], out_dir: Path) -> None:
+def sweep_spec(name: str, spec) -> tuple[list[str], str, str | None]:
+    """A sweep is a list of overrides, or ``{overrides, into (directory, default: its name), predictor_from}``."""
+    if isinstance(spec, (list, ListConfig)):
+        return list(spec), name, None
+    unknown = set(spec) - {"overrides", "into", "predictor_from"}
+    if unknown or "overrides" not in spec:
+        raise KeyError(f"sweep '{name}': expected a list of overrides or keys overrides/into/predictor_from, got {list(spec)}")
+    return list(spec["overrides"]), spec.get("into") or name, spec.get("predictor_from")
+
+
+def baseline_checkpoint(out_dir: Path, sweep_dir: str) -> Path:
+    """The checkpoint of the single ``head=none`` run under ``<out_dir>/<sweep_dir>`` (stage 1 of a two-stage sweep)."""
+    runs = [m for m in sorted((out_dir / sweep_dir).glob("*/metrics.json")) if json.loads(m.read_text())["head"] == "none"]
+    if len(runs) != 1:
+        raise FileNotFoundError(f"expected one head=none run under {out_dir / sweep_dir} to take the predictor from, "
+                                f"found {len(runs)}; run sweep '{sweep_dir}' first")  # fmt: skip
+    return checkpoint_of(runs[0])
+
+
+def run_sweep(name: str, spec, extra: list[str], out_dir: Path) -> None:
+    overrides, into, predictor_from = sweep_spec(name, spec)
+    if predictor_from:
+        overrides.append(f"system.predictor_checkpoint='{baseline_checkpoint(out_dir, predictor_from)}'")
     cmd = [sys.executable, "-m", "retrospect.train", "-m", *overrides, *extra,
-           f"hydra.sweep.dir={out_dir / name}", "hydra.sweep.subdir=${hydra.job.override_dirname}"]  # fmt: skip
+           f"hydra.sweep.dir={out_dir / into}", "hydra.sweep.subdir=${hydra.job.override_dirname}"]  # fmt: skip
     log.info("sweep %s: %s", name, " ".join(cmd))
     subprocess.run(cmd, check=True, cwd=project_root())
 
@@ -63,8 +86,7 @@ def main(cfg: DictConfig) -> None:
     if cfg.stage not in ("run", "collect", "all"):
         raise ValueError(f"stage must be run, collect or all, got {cfg.stage!r}")
     extra = list(cfg.overrides)
-    evals = {name: (src, [f"eval.agent_dropout={cfg.agent_dropout}"]) for name, src in cfg.ood.items()}
-    evals.update({name: (src, ["eval.blank_buffer=true"]) for name, src in cfg.blank.items()})
+    evals = {name: (spec[0], list(spec[1:])) for name, spec in cfg.evals.items()}
     unknown = [n for n in cfg.experiments if n not in cfg.sweeps and n not in evals]
     if unknown:
         raise KeyError(f"experiments {unknown} are neither sweeps ({list(cfg.sweeps)}) nor evaluations ({list(evals)})")

@@ -37,8 +37,9 @@ def main_table(recs: list[dict], title: str) -> str:
             f"{r['minFDE'][-1]:.3f} | {r['MR'][-1]:.3f} | {_fmt(r['minADE'])} |"
         )
     conv = recs[0].get("metric_conventions", {}) if recs else {}
-    lines += ["", f"Data: `{recs[0]['dataset'] if recs else '?'}`, split `val`, agent dropout "
-              f"{recs[0]['agent_dropout'] if recs else '?'}; metric conventions: {conv}.", ""]  # fmt: skip
+    dropout = f"{recs[0]['agent_dropout']} ({recs[0].get('agent_dropout_select', 'random')})" if recs else "?"
+    lines += ["", f"Data: `{recs[0]['dataset'] if recs else '?'}`, split `val`, agent dropout {dropout}; "
+              f"metric conventions: {conv}.", ""]  # fmt: skip
     return "\n".join(lines)
 
 
@@ -73,15 +74,24 @@ def plot_steps(recs: list[dict], path: Path, title: str) -> None:
     plt.close(fig)
 
 
+#: Tables without a baseline run of their own compare with the ``none`` run of this directory.
+BASELINE_FROM = {"joint": "main", "control": "main", "blank_joint": "blank", "blank_control": "blank"}
+
 TITLES = {
-    "main": "Closed-loop rollouts on the embedded SUMO data (nuScenes-like: 2 Hz, R=7), LAformer",
+    "main": "Closed-loop rollouts on the embedded SUMO data (nuScenes-like: 2 Hz, R=7), LAformer: baseline, then "
+    "each head trained on its frozen predictor",
+    "joint": "One-stage training: LAformer and head trained together from scratch (experiment=sumo_main)",
+    "blank_joint": "Diagnostic: the one-stage checkpoints with the error buffer hidden at every step",
+    "ood_nearest": "Out-of-distribution: the 10 % of the non-target agents closest to the target dropped in every "
+    "step, LAformer",
+    "ood_nearest_gru": "Out-of-distribution: the 10 % closest non-target agents dropped in every step, GRU predictor",
     "main_gru": "Closed-loop rollouts on the embedded SUMO data, GRU predictor",
     "ood": "Out-of-distribution: 10 % of the non-target agents dropped in every step, LAformer",
     "ood_gru": "Out-of-distribution: 10 % of the non-target agents dropped in every step, GRU predictor",
-    "blank": "Diagnostic: the same LAformer checkpoints with the error buffer hidden at every step",
+    "blank": "Diagnostic: the main LAformer checkpoints with the error buffer hidden at every step",
     "blank_gru": "Diagnostic: the same GRU checkpoints with the error buffer hidden at every step",
     "interaction": "INTERACTION (real drone recordings, 10 Hz, R=7 steps 0.5 s apart), LAformer",
-    "control": "Control: Ret-C whose loss does not reach the predictor (system.head_trains_predictor=false), LAformer",
+    "control": "Control: one-stage Ret-C whose loss does not reach the predictor (system.head_trains_predictor=false)",
     "blank_control": "Diagnostic: the control checkpoint with the error buffer hidden at every step",
     "interaction_eval": "INTERACTION (real drone recordings, 10 Hz, R=7 steps 0.5 s apart), LAformer, K=6",
     "argoverse": "Argoverse-like SUMO profile (10 Hz, R=5, K=6), LAformer Argoverse preset",
@@ -100,6 +110,8 @@ def collect_tables(out_dir: Path) -> Path:
             parts.append(buffer_table(recs + [r for r in main if r["head"] != "none" and r["B"] not in {x["B"] for x in recs}]))
             continue
         title = TITLES.get(name, name)
+        if not any(r["head"] == "none" for r in recs) and name in BASELINE_FROM:
+            recs = recs + [r for r in records.get(BASELINE_FROM[name], []) if r["head"] == "none"]
         parts.append(main_table(recs, title))
         plot_steps(recs, out_dir / f"{name}_per_step.png", title.split(",")[0][:60])
     path = out_dir / "tables.md"

@@ -2,12 +2,48 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import torch
 
 from retrospect.data.sources.common import BadInputPolicy
+from retrospect.errors import RetrospectError
 
 
 def allow_config_types() -> None:
     """Allow the config enums that checkpoints written before hyperparameters were stored as plain strings may hold
     (``BadInputPolicy`` of the real-data sources); new checkpoints hold only builtins."""
     torch.serialization.add_safe_globals([BadInputPolicy])
+
+
+class PredictorCheckpointError(RetrospectError):
+    """A ``system.predictor_checkpoint`` that is missing or holds a different predictor."""
+
+
+def load_predictor_weights(predictor: torch.nn.Module, path: str | Path, model_config: dict) -> None:
+    """Copy the ``predictor.*`` weights of a trained run's checkpoint into ``predictor``.
+
+    The checkpoint's model config must equal ``model_config`` (same class and sizes), so a mismatch is reported by
+    what differs rather than as a tensor-shape error deep in ``load_state_dict``.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise PredictorCheckpointError(
+            f"system.predictor_checkpoint={path} does not exist; train the baseline first "
+            "(e.g. `python -m retrospect.train experiment=sumo_main head=none`) and pass its checkpoints/last.ckpt"
+        )
+    allow_config_types()
+    ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    stored = (ckpt.get("hyper_parameters") or {}).get("model")
+    if stored is not None and stored != model_config:
+        diff = sorted(k for k in set(stored) | set(model_config) if stored.get(k) != model_config.get(k))
+        raise PredictorCheckpointError(
+            f"{path} holds a different predictor: model keys {diff} differ "
+            f"(checkpoint {[stored.get(k) for k in diff]}, this run {[model_config.get(k) for k in diff]}); "
+            "use the same model=... and K as the run that wrote it"
+        )
+    prefix = "predictor."
+    weights = {k[len(prefix):]: v for k, v in ckpt["state_dict"].items() if k.startswith(prefix)}
+    if not weights:
+        raise PredictorCheckpointError(f"{path} has no '{prefix}*' weights: not a retrospect training checkpoint")
+    predictor.load_state_dict(weights)
