@@ -113,11 +113,9 @@ def test_top_level_b_and_k_flow_into_nodes(tmp_path):
 
 
 def test_second_stage_experiment_demands_the_baseline_checkpoint():
-    from omegaconf.errors import MissingMandatoryValue
-
     from retrospect.train import build_system
 
     cfg = compose_train(["experiment=sumo_retro"])
     assert cfg.system.freeze_predictor and cfg.head.name == "ret_c"
-    with pytest.raises(MissingMandatoryValue, match="predictor_checkpoint"):
+    with pytest.raises(ValueError, match="needs system.predictor_checkpoint=<baseline run>"):
         build_system(cfg)

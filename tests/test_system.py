@@ -175,7 +175,7 @@ def test_predictor_checkpoint_errors_name_the_problem(tmp_path):
     with pytest.raises(PredictorCheckpointError, match=r"different predictor: model keys \['num_modes'\]"):
         other.setup("fit")
     with pytest.raises(ValueError, match="freeze_predictor=true with head=none"):
-        system("none", **{"system.freeze_predictor": "true"})
+        system("none", **{"system.freeze_predictor": "true", "system.predictor_checkpoint": "/x.ckpt"})
 
 
 def test_frozen_predictions_are_cached_per_sample_and_checked(tmp_path):

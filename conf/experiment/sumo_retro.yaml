@@ -17,7 +17,7 @@ head:
   num_layers: 2
 system:
   freeze_predictor: true
-  predictor_checkpoint: ???  # the baseline run's checkpoints/last.ckpt
+  predictor_checkpoint: null  # required: the baseline run's checkpoints/last.ckpt
 trainer:
   max_epochs: 10
 optim:

@@ -72,6 +72,9 @@ class ClosedLoopSystem(L.LightningModule):
         if freeze_predictor:
             if self.head is None:
                 raise ValueError("system.freeze_predictor=true with head=none leaves nothing to train; pick a head")
+            if not predictor_checkpoint:
+                raise ValueError("system.freeze_predictor=true needs system.predictor_checkpoint=<baseline run>/"
+                                 "checkpoints/last.ckpt (train one with experiment=sumo_main head=none)")  # fmt: skip
             self.predictor.requires_grad_(False).eval()
         self.prediction_cache = PredictionCache()  # training samples' outputs of a frozen predictor (not saved)
         self.store_prediction = buffer.get("store", "most_likely")
