@@ -9,7 +9,7 @@ defaults:
 
 stage: all  # run | collect | all
 out_dir: ${paths.root}/outputs/tables
-experiments: [main, main_heads, ood, ood_nearest, blank, main_gru, buffer_gru, ood_gru, blank_gru, interaction]
+experiments: [main, main_heads, ood, ood_nearest, ood_all, blank, main_gru, buffer_gru, ood_gru, blank_gru, interaction]
 overrides: []  # appended to every training run, e.g. ["trainer.max_epochs=2", "data.limit_train=200"]
 sweeps:
   # LAformer, K=5, B=6 (paper Table I / Fig. 1), two stages: the closed-loop baseline, then each head on its
@@ -26,6 +26,7 @@ sweeps:
 evals:  # evaluation name -> [the sweep directory whose checkpoints it evaluates, retrospect.eval overrides...]
   ood: [main, "eval=ood"]  # paper Fig. 4: a random 10 % of the non-target agents missed in every step
   ood_nearest: [main, "eval=ood_nearest"]  # the 10 % closest to the target missed instead
+  ood_all: [main, "eval.agent_dropout=1.0"]  # every non-target agent missed: the shift the SUMO predictor feels
   ood_gru: [main_gru, "eval=ood"]
   ood_nearest_gru: [main_gru, "eval=ood_nearest"]
   # diagnostic: the same checkpoints with the buffer hidden at every step (what is left is refinement)

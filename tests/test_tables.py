@@ -23,7 +23,7 @@ def test_collect_writes_main_ood_and_buffer_tables(tmp_path):
     write_run(tmp_path, "buffer", "B=1,head=ret_c", "ret_c", 1, [1.0, 0.9, 0.9])
     text = collect_tables(tmp_path).read_text()
     assert "| Ret-C | 5 | 6 | 0.700 | -30.0 % |" in text
-    assert "1.000 / 0.800 / 0.700" in text
+    assert "1.000 / 0.800 / 0.700 | 1.00 / 0.80 / 0.70 |" in text
     assert "Out-of-distribution" in text and "| Ret-C | 5 | 6 | 0.900 |" in text
     # the buffer table takes B=6 from the main sweep
     assert "| B=1 | B=6 |" in text and "| Ret-C | 0.900 | 0.700 |" in text

@@ -26,15 +26,16 @@ def _fmt(values: list[float] | None) -> str:
 def main_table(recs: list[dict], title: str) -> str:
     recs = sorted(recs, key=lambda r: (HEAD_ORDER.get(r["head"], 9), r["B"]))
     base = next((r for r in recs if r["head"] == "none"), None)
-    lines = [f"### {title}", "", "| model | K | B | minADE (final step) | vs. baseline | minFDE | MR | minADE per step |",
-             "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    lines = [f"### {title}", "", "| model | K | B | minADE (final step) | vs. baseline | minFDE | MR | minADE per step | "
+             "per step / baseline |", "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for r in recs:
-        rel = ""
+        rel, ratios = "", ""
         if base and r is not base and base["minADE"]:
             rel = f"{100 * (r['minADE'][-1] / base['minADE'][-1] - 1):+.1f} %"
+            ratios = " / ".join(f"{a / b:.2f}" for a, b in zip(r["minADE"], base["minADE"]))
         lines.append(
             f"| {HEAD_LABEL.get(r['head'], r['head'])} | {r['K']} | {r['B']} | {r['minADE'][-1]:.3f} | {rel} | "
-            f"{r['minFDE'][-1]:.3f} | {r['MR'][-1]:.3f} | {_fmt(r['minADE'])} |"
+            f"{r['minFDE'][-1]:.3f} | {r['MR'][-1]:.3f} | {_fmt(r['minADE'])} | {ratios} |"
         )
     conv = recs[0].get("metric_conventions", {}) if recs else {}
     dropout = f"{recs[0]['agent_dropout']} ({recs[0].get('agent_dropout_select', 'random')})" if recs else "?"
@@ -84,6 +85,9 @@ TITLES = {
     "blank_joint": "Diagnostic: the one-stage checkpoints with the error buffer hidden at every step",
     "ood_nearest": "Out-of-distribution: the 10 % of the non-target agents closest to the target dropped in every "
     "step, LAformer",
+    "ood_all": "Out-of-distribution, extreme: every non-target agent dropped in every step, LAformer",
+    "ood_joint": "Out-of-distribution: 10 % of the non-target agents dropped, one-stage checkpoints",
+    "diag_all_agents_dropped": "Out-of-distribution, extreme: every non-target agent dropped, one-stage checkpoints",
     "ood_nearest_gru": "Out-of-distribution: the 10 % closest non-target agents dropped in every step, GRU predictor",
     "main_gru": "Closed-loop rollouts on the embedded SUMO data, GRU predictor",
     "ood": "Out-of-distribution: 10 % of the non-target agents dropped in every step, LAformer",
