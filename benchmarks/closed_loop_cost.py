@@ -41,7 +41,7 @@ def main(argv: list[str]) -> None:
     for i, batch in enumerate(batches * 2):
         for head, system in systems.items():
             start = time.perf_counter()
-            losses, _, _ = system.losses(batch)
+            losses, *_ = system.losses(batch)
             optims[head].zero_grad()
             losses["total"].backward()
             optims[head].step()

@@ -115,7 +115,7 @@ def test_head_loss_can_be_kept_from_the_predictor(tmp_path):
     batch = next(iter(dm.train_dataloader()))
     sys_ = system("ret_c", **{"system.head_trains_predictor": "false"})
     torch.nn.init.normal_(sys_.head.out.weight, std=0.1)
-    losses, pred, _ = sys_.losses(batch)
+    losses, pred, *_ = sys_.losses(batch)
     grads = torch.autograd.grad(losses["total"], list(sys_.predictor.parameters()), allow_unused=True)
     from retrospect.models.base import StepInputs
 
@@ -209,3 +209,18 @@ def test_frozen_predictions_are_cached_per_sample_and_checked(tmp_path):
     changed = type(batch)(**{**batch.__dict__, "target_future": batch.target_future + 1.0})
     with pytest.raises(StalePredictionCacheError, match="changed since its prediction was cached"):
         cache.predict(changed, run)
+
+
+def test_validation_logs_a_prediction_figure_with_the_buffer(tmp_path):
+    from lightning.pytorch.loggers import TensorBoardLogger
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    L.seed_everything(0)
+    sys_ = system("ret_c", **{"system.figure_every_n_epochs": 1})
+    trainer(tmp_path, logger=TensorBoardLogger(str(tmp_path / "tb"), name="", version="")).fit(
+        sys_, datamodule=datamodule(tmp_path)
+    )
+    batch, final, probs, past = sys_._first_val_batch
+    assert final.shape[:2] == probs.shape[:2] == (batch.num_scenarios, STEPS) and len(past) == STEPS
+    events = EventAccumulator(str(tmp_path / "tb")).Reload()
+    assert "val/predictions" in events.Tags()["images"]

@@ -2,7 +2,8 @@
 # Stage 2 of the two-stage recipe on the embedded SUMO data: the trained closed-loop baseline's LAformer
 # (experiment=sumo_main head=none) stays fixed and only the retrospection head trains, on all ~7,500 training
 # rollouts, so the comparison with the baseline is the very same predictor with and without retrospection.
-# CPU recipe (2 cores): 10 epochs, each a no-grad predictor pass plus the head's training, about 13 minutes.
+# CPU recipe (2 cores): 20 epochs; the frozen predictor runs once per training sample (first epoch, ~2 min),
+# later epochs read its cached outputs and cost ~35 s each: about 13 minutes per run.
 #   python -m retrospect.train experiment=sumo_retro head=ret_c \
 #     system.predictor_checkpoint=<baseline run>/checkpoints/last.ckpt
 defaults:
@@ -19,8 +20,8 @@ system:
   freeze_predictor: true
   predictor_checkpoint: null  # required: the baseline run's checkpoints/last.ckpt
 trainer:
-  max_epochs: 10
+  max_epochs: 20
 optim:
   lr: 1.0e-3
-  step_size: 7
+  step_size: 14
   gamma: 0.3

@@ -149,8 +149,9 @@ class ClosedLoopSystem(L.LightningModule):
     def forward(self, batch: RolloutBatch) -> torch.Tensor:
         return self.rollout(batch)[1]
 
-    def losses(self, batch: RolloutBatch) -> tuple[dict[str, torch.Tensor], Prediction, torch.Tensor]:
-        pred, final, _ = self.rollout(batch)
+    def losses(self, batch: RolloutBatch) -> tuple[dict[str, torch.Tensor], Prediction, torch.Tensor, list[BufferView]]:
+        """-> (named losses incl. "total", raw prediction, final loc (S, R, K, F, 2), the buffer views per step)."""
+        pred, final, views = self.rollout(batch)
         inputs = StepInputs.from_batch(batch)
         if self.freeze_predictor:  # nothing of the predictor trains: its loss would only cost time
             losses, total = {}, torch.zeros((), device=final.device)
@@ -170,27 +171,29 @@ class ClosedLoopSystem(L.LightningModule):
             losses["head/cls"] = sample_mean(parts["cls"], has_target)
             total = total + self.hparams.head_loss_weight * (losses["head/reg"] + losses["head/cls"])
         losses["total"] = total
-        return losses, pred, final
+        return losses, pred, final, views
 
     # ---- lightning hooks ---------------------------------------------------------------------------------------
     def training_step(self, batch: RolloutBatch, batch_idx: int) -> torch.Tensor:
-        losses, _, _ = self.losses(batch)
+        losses, *_ = self.losses(batch)
         self.log_dict({f"train/{k}": v for k, v in losses.items()}, batch_size=batch.num_scenarios,
                       prog_bar=False, on_step=True, on_epoch=True)  # fmt: skip
         self.log("train/loss", losses["total"], prog_bar=True, batch_size=batch.num_scenarios)
         return losses["total"]
 
-    def _eval_step(self, batch: RolloutBatch, stage: str, metrics: RolloutDisplacementMetrics) -> torch.Tensor:
-        losses, pred, final = self.losses(batch)
+    def _eval_step(self, batch: RolloutBatch, stage: str, metrics: RolloutDisplacementMetrics):
+        losses, pred, final, views = self.losses(batch)
         s, r = batch.num_scenarios, batch.num_steps
-        metrics.update(final, pred.probs.view(s, r, -1), batch.target_future, batch.target_future_valid)
+        probs = pred.probs.view(s, r, -1)
+        metrics.update(final, probs, batch.target_future, batch.target_future_valid)
         self.log(f"{stage}/loss", losses["total"], batch_size=s, prog_bar=stage == "val")
-        return final
+        return final, probs, views
 
     def validation_step(self, batch: RolloutBatch, batch_idx: int) -> None:
-        final = self._eval_step(batch, "val", self.val_metrics)
-        if batch_idx == 0:
-            self._first_val_batch = (batch, final.detach())
+        final, probs, views = self._eval_step(batch, "val", self.val_metrics)
+        if batch_idx == 0:  # kept for the figure: scenario 0's rollout with what its buffer held at each step
+            past = [(v.features[0, :, :, :2].cpu(), v.features[0, :, :, -1].cpu() > 0) for v in views]
+            self._first_val_batch = (batch.to("cpu"), final.detach().cpu(), probs.detach().cpu(), past or None)
 
     def test_step(self, batch: RolloutBatch, batch_idx: int) -> None:
         self._eval_step(batch, "test", self.test_metrics)
@@ -223,15 +226,9 @@ class ClosedLoopSystem(L.LightningModule):
             return
         from retrospect.viz.plots import plot_predictions
 
-        batch, final = self._first_val_batch
-        with torch.no_grad():
-            pred, _, views = self.rollout(batch)
-        s, r = batch.num_scenarios, batch.num_steps
-        buffer_errors = None
-        if views:
-            # measured past predictions per step (in that step's frame): the buffer's pred_x, pred_y columns
-            buffer_errors = [(v.features[0, :, :, :2].cpu(), v.features[0, :, :, -1].cpu() > 0) for v in views]
-        fig = plot_predictions(batch.to("cpu"), final.cpu(), pred.probs.view(s, r, -1).cpu(), 0, buffer_errors)
+        # buffer_errors: per step the measured past predictions the buffer held (its pred_x, pred_y columns)
+        batch, final, probs, buffer_errors = self._first_val_batch
+        fig = plot_predictions(batch, final, probs, 0, buffer_errors)
         experiment.add_figure("val/predictions", fig, global_step=self.global_step)
 
     def configure_optimizers(self) -> Any:
