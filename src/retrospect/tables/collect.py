@@ -86,8 +86,6 @@ TITLES = {
     "ood_nearest": "Out-of-distribution: the 10 % of the non-target agents closest to the target dropped in every "
     "step, LAformer",
     "ood_all": "Out-of-distribution, extreme: every non-target agent dropped in every step, LAformer",
-    "ood_joint": "Out-of-distribution: 10 % of the non-target agents dropped, one-stage checkpoints",
-    "diag_all_agents_dropped": "Out-of-distribution, extreme: every non-target agent dropped, one-stage checkpoints",
     "ood_nearest_gru": "Out-of-distribution: the 10 % closest non-target agents dropped in every step, GRU predictor",
     "main_gru": "Closed-loop rollouts on the embedded SUMO data, GRU predictor",
     "ood": "Out-of-distribution: 10 % of the non-target agents dropped in every step, LAformer",
