@@ -75,6 +75,10 @@ def plot_steps(recs: list[dict], path: Path, title: str) -> None:
     plt.close(fig)
 
 
+#: The order of the tables in tables.md (others follow by name).
+ORDER = ["main", "buffer", "blank", "ood", "ood_nearest", "ood_all", "joint", "blank_joint", "control", "blank_control",
+         "main_gru", "buffer_gru", "blank_gru", "ood_gru", "ood_nearest_gru", "interaction", "interaction_eval"]  # fmt: skip
+
 #: Tables without a baseline run of their own compare with the ``none`` run of this directory.
 BASELINE_FROM = {"joint": "main", "control": "main", "blank_joint": "blank", "blank_control": "blank"}
 
@@ -105,7 +109,7 @@ def collect_tables(out_dir: Path) -> Path:
     if not records:
         raise FileNotFoundError(f"no */*/metrics.json under {out_dir}: run `python -m retrospect.tables stage=run` first")
     parts = ["# Results", "", f"Collected from `{out_dir}` by `python -m retrospect.tables stage=collect`.", ""]
-    for name in sorted(records, key=lambda n: (n.startswith("buffer"), n)):
+    for name in sorted(records, key=lambda n: (ORDER.index(n) if n in ORDER else len(ORDER), n)):
         recs = records[name]
         if name.startswith("buffer"):
             main = records.get("main" + name[len("buffer"):], [])
