@@ -57,8 +57,13 @@ def build_datamodule(data_cfg: DictConfig | dict, agent_dropout: float = 0.0, ag
 
 def build_trainer(cfg: DictConfig, output_dir: str) -> L.Trainer:
     loggers = [instantiate(v) for v in (cfg.get("logger") or {}).values()]
-    callbacks = [instantiate(v) for v in (cfg.get("callbacks") or {}).values()
-                 if cfg.trainer.get("enable_progress_bar", True) or not v["_target_"].endswith("ProgressBar")]  # fmt: skip
+
+    def wanted(target: str) -> bool:  # callbacks that would refuse to run with this trainer are left out
+        if target.endswith("ProgressBar"):
+            return cfg.trainer.get("enable_progress_bar", True)
+        return bool(loggers) or not target.endswith("LearningRateMonitor")  # it needs a logger (logger=none)
+
+    callbacks = [instantiate(v) for v in (cfg.get("callbacks") or {}).values() if wanted(v["_target_"])]
     return instantiate(cfg.trainer, logger=loggers or False, callbacks=callbacks)
 
 
