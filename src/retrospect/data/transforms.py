@@ -9,7 +9,6 @@ import numpy as np
 
 from retrospect.data.rollout import RolloutSample
 
-
 SELECTIONS = ("random", "nearest")
 
 
