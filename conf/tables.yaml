@@ -9,14 +9,16 @@ defaults:
 
 stage: all  # run | collect | all
 out_dir: ${paths.root}/outputs/tables
-experiments: [main, main_heads, ood, ood_nearest, ood_all, blank, main_gru, buffer_gru, ood_gru, blank_gru, interaction]
+# (everything in the README's results; about 4 hours on 2 cores)
+experiments: [main, main_heads, buffer, ood, ood_nearest, ood_all, blank, joint, blank_joint, main_gru, buffer_gru,
+              ood_gru, blank_gru, interaction]
 overrides: []  # appended to every training run, e.g. ["trainer.max_epochs=2", "data.limit_train=200"]
 sweeps:
   # LAformer, K=5, B=6 (paper Table I / Fig. 1), two stages: the closed-loop baseline, then each head on its
   # frozen predictor, written next to it so one table compares the very same predictor with and without a head
   main: ["experiment=sumo_main", "head=none"]
   main_heads: {overrides: ["experiment=sumo_retro", "head=ret_s,ret_c"], predictor_from: main, into: main}
-  buffer: {overrides: ["experiment=sumo_retro", "head=ret_s,ret_c", "B=1,2,4"], predictor_from: main}  # Table III
+  buffer: {overrides: ["experiment=sumo_retro", "head=ret_c", "B=1,2,4"], predictor_from: main}  # Table III
   joint: ["experiment=sumo_main", "head=ret_s,ret_c"]  # one stage: predictor and head trained together
   control: ["experiment=sumo_main", "head=ret_c", "system.head_trains_predictor=false"]  # joint, head loss kept off the predictor
   main_gru: ["experiment=sumo_gru", "head=none,ret_s,ret_c"]
