@@ -64,3 +64,22 @@ def test_tables_without_their_own_baseline_borrow_main(tmp_path):
     write_run(tmp_path, "joint", "head=ret_s", "ret_s", 6, [1.0, 0.9, 0.8])
     text = collect_tables(tmp_path).read_text()
     assert "| Ret-S | 5 | 6 | 0.800 | -20.0 % |" in text
+
+
+def test_two_stage_sweep_command_passes_the_baseline_and_writes_into_its_directory(tmp_path, monkeypatch):
+    import retrospect.tables.__main__ as tables
+
+    write_run(tmp_path, "main", "head=none", "none", 6, [1.0, 1.0, 1.0])
+    ckpt = tmp_path / "main" / "head=none" / "checkpoints" / "last.ckpt"
+    ckpt.parent.mkdir()
+    ckpt.write_bytes(b"x")
+    meta = tmp_path / "main" / "head=none" / "metrics.json"
+    meta.write_text(json.dumps({**json.loads(meta.read_text()), "checkpoint": str(ckpt)}))
+    calls = []
+    monkeypatch.setattr(tables.subprocess, "run", lambda cmd, **kw: calls.append(cmd))
+    spec = {"overrides": ["experiment=sumo_retro", "head=ret_s,ret_c"], "predictor_from": "main", "into": "main"}
+    tables.run_sweep("main_heads", spec, ["trainer.max_epochs=1"], tmp_path)
+    (cmd,) = calls
+    assert cmd[1:4] == ["-m", "retrospect.train", "-m"] and "head=ret_s,ret_c" in cmd
+    assert f"system.predictor_checkpoint='{ckpt}'" in cmd and "trainer.max_epochs=1" in cmd
+    assert f"hydra.sweep.dir={tmp_path / 'main'}" in cmd
