@@ -3,7 +3,7 @@
 # (experiment=sumo_main head=none) stays fixed and only the retrospection head trains, on all ~7,500 training
 # rollouts, so the comparison with the baseline is the very same predictor with and without retrospection.
 # CPU recipe (2 cores): 20 epochs; the frozen predictor runs once per training sample (first epoch, ~2 min),
-# later epochs read its cached outputs and cost ~35 s each: about 13 minutes per run.
+# later epochs read its cached outputs and cost ~35-40 s each: about 15 minutes per run.
 #   python -m retrospect.train experiment=sumo_retro head=ret_c \
 #     system.predictor_checkpoint=<baseline run>/checkpoints/last.ckpt
 defaults:

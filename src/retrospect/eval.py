@@ -48,7 +48,7 @@ def run(cfg: DictConfig, overrides: list[str] | None = None) -> dict:
     system = ClosedLoopSystem.load_from_checkpoint(str(ckpt), map_location="cpu")
     system.blank_buffer = cfg.eval.blank_buffer
     data_cfg = data_config_for_eval(cfg, system, overrides or [])
-    datamodule = build_datamodule(data_cfg, cfg.eval.agent_dropout, cfg.eval.agent_dropout_seed, cfg.eval.agent_dropout_select)
+    datamodule = build_datamodule(data_cfg, cfg.eval)
     output_dir = cfg.paths.output_dir
     trainer = build_trainer(cfg, output_dir)  # no callbacks: evaluation writes no checkpoints
     trainer.test(system, datamodule=datamodule, verbose=False)

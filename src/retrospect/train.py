@@ -48,11 +48,11 @@ def build_system(cfg: DictConfig) -> ClosedLoopSystem:
     )
 
 
-def build_datamodule(data_cfg: DictConfig | dict, agent_dropout: float = 0.0, agent_dropout_seed: int = 0,
-                     agent_dropout_select: str = "random"):  # fmt: skip
+def build_datamodule(data_cfg: DictConfig | dict, eval_cfg: DictConfig | None = None):
+    """The data module of ``data_cfg``; ``eval_cfg`` (the ``eval`` node) sets the agent dropout of val/test."""
     data_cfg = OmegaConf.create(data_cfg) if isinstance(data_cfg, dict) else data_cfg
-    return instantiate(data_cfg, agent_dropout=agent_dropout, agent_dropout_seed=agent_dropout_seed,
-                       agent_dropout_select=agent_dropout_select, _recursive_=False)  # fmt: skip
+    dropout = {} if eval_cfg is None else {f"agent_dropout{k}": eval_cfg[f"agent_dropout{k}"] for k in ("", "_seed", "_select")}
+    return instantiate(data_cfg, **dropout, _recursive_=False)
 
 
 def build_trainer(cfg: DictConfig, output_dir: str) -> L.Trainer:

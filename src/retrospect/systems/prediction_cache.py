@@ -34,8 +34,9 @@ class PredictionCache:
             return None
         loc, scale, logits, truth = (torch.stack(parts).to(batch.target_future.device)
                                      for parts in zip(*(self.entries[i] for i in ids)))  # fmt: skip
-        if not torch.equal(truth, batch.target_future):
-            bad = next(i for i, t in zip(ids, truth) if not torch.equal(t, batch.target_future[ids.index(i)]))
+        changed = [sid for sid, t, now in zip(ids, truth, batch.target_future) if not torch.equal(t, now)]
+        if changed:
+            bad = changed[0]
             raise StalePredictionCacheError(f"sample {bad!r} changed since its prediction was cached; "
                                             "sample ids must be unique within the training split")  # fmt: skip
         return Prediction(loc.flatten(0, 1), scale.flatten(0, 1), logits.flatten(0, 1), aux={})
