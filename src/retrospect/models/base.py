@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Optional
 
 import torch
 from torch import nn
 
 from retrospect.data.batch import RolloutBatch
+
+if TYPE_CHECKING:
+    from retrospect.models.memory import MemoryView
 
 
 @dataclass
@@ -17,6 +21,9 @@ class StepInputs:
     agent_history (N, A, H, 6); agent_history_valid (N, A, H); agent_type (N, A) long; agent_size (N, A, 2);
     agent_mask (N, A); lanes (N, L, P, 2); lane_attributes (N, L, 3); lane_valid (N, L);
     target_future (N, F, 2) and target_future_valid (N, F) (ground truth; used by losses only, never by forward).
+    The rollout structure, read by a predictor with memory (models/memory.py): the N samples are N / num_steps
+    rollouts of num_steps consecutive steps; transforms (S, R, R, 3, 3) [s, i, j] maps step j's frame into step i's
+    (None: one step each). ``memory``: what each sample remembers, given instead by a live predictor (streaming).
     """
 
     agent_history: torch.Tensor
@@ -29,6 +36,9 @@ class StepInputs:
     lane_valid: torch.Tensor
     target_future: torch.Tensor
     target_future_valid: torch.Tensor
+    num_steps: int = 1
+    transforms: Optional[torch.Tensor] = None
+    memory: Optional["MemoryView"] = None
 
     @staticmethod
     def from_batch(batch: RolloutBatch) -> "StepInputs":
@@ -52,6 +62,8 @@ class StepInputs:
             lane_valid=flat(batch.lane_valid),
             target_future=flat(batch.target_future),
             target_future_valid=flat(batch.target_future_valid),
+            num_steps=r,
+            transforms=batch.transforms,
         )
 
 
