@@ -16,60 +16,19 @@ from typing import Any, Optional
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, OmegaConf
 
-
-@dataclass(frozen=True)
-class Bounds:
-    """The values a config option admits: numbers within ge / gt / le / lt, or one of ``choices``; ``also``: extra
-    admitted values (e.g. -1 = "no limit"). None always passes where the field is Optional."""
-
-    ge: Optional[float] = None
-    gt: Optional[float] = None
-    le: Optional[float] = None
-    lt: Optional[float] = None
-    choices: Optional[tuple] = None
-    also: tuple = ()
-    integer: bool = False  # for nodes without a typed schema (trainer): the value must be an int
-
-    def admits(self, value: Any) -> bool:
-        if value is None or value in self.also:
-            return True
-        if self.choices is not None:
-            return value in self.choices
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or (self.integer and not isinstance(value, int)):
-            return False
-        return ((self.ge is None or value >= self.ge) and (self.gt is None or value > self.gt)
-                and (self.le is None or value <= self.le) and (self.lt is None or value < self.lt))  # fmt: skip
-
-    def describe(self) -> str:
-        if self.choices is not None:
-            return "one of " + ", ".join(map(str, self.choices))
-        parts = [f"{op} {v}" for op, v in ((">=", self.ge), (">", self.gt), ("<=", self.le), ("<", self.lt)) if v is not None]
-        text = ("an integer " if self.integer else "a number ") + " and ".join(parts)
-        return text + "".join(f" or {v}" for v in self.also)
-
-
-def ranged(default: Any = MISSING, **bounds: Any) -> Any:
-    """A schema field with ``Bounds(**bounds)``, checked after composition (OmegaConf itself checks only the type)."""
-    return field(default=default, metadata={"bounds": Bounds(**bounds)})
+from retrospect.config.bounds import Bounds, ranged  # noqa: F401 (Bounds: re-exported for validation)
+from retrospect.data.rollout import RolloutSpec
+from retrospect.data.transforms import SELECTIONS as DROPOUT_SELECTIONS
 
 
 @dataclass
-class DataConfig:
-    """Rollout preprocessing shared by every source (timesteps on the source's grid)."""
+class DataConfig(RolloutSpec):
+    """A data set: the rollout spec (``RolloutSpec``'s fields: history, future, steps, stride, crops, lane sampling;
+    timesteps on the source's grid), its source and how the data module caches and batches it."""
 
     _target_: str = "retrospect.data.datamodule.RolloutDataModule"
     name: str = MISSING
     dt: float = ranged(gt=0)  # seconds between timesteps
-    history: int = ranged(ge=1)  # T_h
-    future: int = ranged(ge=1)  # T_f
-    steps: int = ranged(ge=1)  # R
-    stride: int = ranged(1, ge=1)
-    agent_radius: float = ranged(50.0, gt=0)
-    max_agents: int = ranged(32, ge=1)
-    lane_radius: float = ranged(50.0, gt=0)
-    max_lanes: int = ranged(80, ge=1)
-    lane_points: int = ranged(5, ge=2)
-    lane_spacing: float = ranged(2.0, gt=0)
     batch_size: int = ranged(32, ge=1)
     eval_batch_size: int = ranged(64, ge=1)
     num_workers: int = ranged(0, ge=0)
@@ -78,10 +37,10 @@ class DataConfig:
     seed: int = 0
     agent_dropout: float = ranged(0.0, ge=0, le=1)  # OOD evaluation: fraction of non-target agents dropped (val/test only)
     agent_dropout_seed: int = 0
-    agent_dropout_select: str = ranged("random", choices=("random", "nearest"))
+    agent_dropout_select: str = ranged("random", choices=DROPOUT_SELECTIONS)
     limit_train: Optional[int] = ranged(None, ge=1)  # use only the first N training scenarios (None = all)
     limit_val: Optional[int] = ranged(None, ge=1)
-    source: Any = MISSING
+    source: Any = MISSING  # the source's node (its own schema, retrospect.data.sources.*), or a source object
 
 
 @dataclass

@@ -19,6 +19,8 @@ from lightning.pytorch.overrides.distributed import UnrepeatedDistributedSampler
 from omegaconf import DictConfig, OmegaConf
 from torch.utils.data import DataLoader, Dataset, Sampler
 
+from retrospect.config.options import options_config
+from retrospect.config.schema import DataConfig
 from retrospect.data.batch import collate_rollouts
 from retrospect.data.rollout import DiscardCounter, RolloutSpec
 from retrospect.data.store import FORMAT_VERSION, RolloutStore, write_store
@@ -66,55 +68,28 @@ class RolloutDataset(Dataset):
 
 
 class RolloutDataModule(L.LightningDataModule):
-    """Rollout batches of one scenario source. Arguments mirror ``retrospect.config.schema.DataConfig``."""
+    """Rollout batches of one scenario source, built from a ``DataConfig`` or from its fields as keyword arguments
+    (as Hydra instantiates the ``data`` node; a checkpoint's stored ``data_config`` is such a node)."""
 
-    def __init__(
-        self,
-        name: str,
-        dt: float,
-        history: int,
-        future: int,
-        steps: int,
-        source: Any,
-        cache_dir: str,
-        stride: int = 1,
-        agent_radius: float = 50.0,
-        max_agents: int = 32,
-        lane_radius: float = 50.0,
-        max_lanes: int = 80,
-        lane_points: int = 5,
-        lane_spacing: float = 2.0,
-        batch_size: int = 32,
-        eval_batch_size: int = 64,
-        num_workers: int = 0,
-        pin_memory: bool = False,
-        seed: int = 0,
-        agent_dropout: float = 0.0,
-        agent_dropout_seed: int = 0,
-        agent_dropout_select: str = "random",
-        limit_train: Optional[int] = None,
-        limit_val: Optional[int] = None,
-    ):
+    def __init__(self, config: DataConfig | None = None, /, **options: Any):
         super().__init__()
-        self.name, self.dt = name, dt
-        self.spec = RolloutSpec(
-            history=history, future=future, steps=steps, stride=stride, agent_radius=agent_radius,
-            max_agents=max_agents, lane_radius=lane_radius, max_lanes=max_lanes, lane_points=lane_points,
-            lane_spacing=lane_spacing,
-        )  # fmt: skip
+        cfg = self.config = options_config(DataConfig, config, options, "data.")
+        self.name, self.dt = cfg.name, cfg.dt
+        self.spec = RolloutSpec.of(cfg)
+        source = cfg.source
         self.source_cfg = OmegaConf.to_container(source, resolve=True) if isinstance(source, DictConfig) else source
         self.source = instantiate(self.source_cfg) if isinstance(self.source_cfg, dict) else self.source_cfg
         source_dt = getattr(self.source, "dt", None)
-        if source_dt is not None and abs(float(source_dt) - float(dt)) > 1e-9:
+        if source_dt is not None and abs(float(source_dt) - float(cfg.dt)) > 1e-9:
             raise DataSourceError(
-                f"data.source.dt={source_dt} differs from data.dt={dt}; set data.source.dt: ${{..dt}} in the data config"
+                f"data.source.dt={source_dt} differs from data.dt={cfg.dt}; set data.source.dt: ${{..dt}} in the data config"
             )
-        self.cache_dir = Path(cache_dir)
-        self.batch_size, self.eval_batch_size, self.num_workers = batch_size, eval_batch_size, num_workers
-        self.pin_memory = pin_memory
-        self.seed = seed
-        self.agent_dropout = AgentDropout(agent_dropout, agent_dropout_seed, agent_dropout_select)
-        self.limit_train, self.limit_val = limit_train, limit_val
+        self.cache_dir = Path(cfg.cache_dir)
+        self.batch_size, self.eval_batch_size, self.num_workers = cfg.batch_size, cfg.eval_batch_size, cfg.num_workers
+        self.pin_memory = cfg.pin_memory
+        self.seed = cfg.seed
+        self.agent_dropout = AgentDropout(cfg.agent_dropout, cfg.agent_dropout_seed, cfg.agent_dropout_select)
+        self.limit_train, self.limit_val = cfg.limit_train, cfg.limit_val
         self.stores: dict[str, RolloutStore] = {}
 
     # ---- cache -------------------------------------------------------------------------------------------------

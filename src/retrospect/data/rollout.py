@@ -8,11 +8,13 @@ collate time, so a step's history can never contain anything after that step's c
 from __future__ import annotations
 
 from collections import Counter
-from dataclasses import dataclass
-from typing import Iterator
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from typing import Any, Iterator
 
 import numpy as np
 
+from retrospect.config.bounds import ranged, required
 from retrospect.data.geometry import rotate, to_frame, wrap_angle
 from retrospect.data.lanes import LaneSegments, nearest_segments, segment_lanes
 from retrospect.data.scenario import Recording, Scenario
@@ -21,20 +23,33 @@ from retrospect.data.scenario import Recording, Scenario
 TRACK_FEATURES = ("x", "y", "yaw", "vx", "vy")
 
 
-@dataclass(frozen=True)
+@dataclass
 class RolloutSpec:
-    """Timing and cropping of rollout samples (all counts in timesteps of the source's grid)."""
+    """Timing and cropping of rollout samples (all counts in timesteps of the source's grid).
 
-    history: int  # T_h: past steps before the current one (each sample has T_h + 1 history points)
-    future: int  # T_f
-    steps: int  # R
-    stride: int = 1
-    agent_radius: float = 50.0
-    max_agents: int = 32
-    lane_radius: float = 50.0
-    max_lanes: int = 80
-    lane_points: int = 5
-    lane_spacing: float = 2.0
+    Declared once: ``DataConfig`` (the ``data`` node) extends it, so these are also the ``data.*`` options, with
+    their ranges; ``RolloutSpec.of(data)`` takes them back out of a data config. Treated as a value: never mutated
+    (``dataclasses.replace`` makes a changed copy)."""
+
+    history: int = required(ge=1)  # T_h: past steps before the current one (each sample has T_h + 1 history points)
+    future: int = required(ge=1)  # T_f
+    steps: int = required(ge=1)  # R
+    stride: int = ranged(1, ge=1)
+    agent_radius: float = ranged(50.0, gt=0)
+    max_agents: int = ranged(32, ge=1)
+    lane_radius: float = ranged(50.0, gt=0)
+    max_lanes: int = ranged(80, ge=1)
+    lane_points: int = ranged(5, ge=2)
+    lane_spacing: float = ranged(2.0, gt=0)
+
+    @classmethod
+    def of(cls, data: Any) -> "RolloutSpec":
+        """The spec of a data config: a ``DataConfig``, an OmegaConf node or a plain dict (a checkpoint's
+        ``data_config``); keys it lacks keep their defaults."""
+        get = data.get if isinstance(data, Mapping) else lambda name, default: getattr(data, name, default)
+        missing = object()
+        values = {f.name: get(f.name, missing) for f in fields(cls)}
+        return cls(**{name: value for name, value in values.items() if value is not missing})
 
     @property
     def window(self) -> int:
