@@ -20,3 +20,4 @@ refine: true
 lane_loss_weight: 10.0
 offset_loss_weight: 5.0
 heading_loss_weight: 2.0
+memory: 0  # M > 0: attend to the target states of the last M rollout steps (models/memory.py)

@@ -21,6 +21,10 @@ Deviations from the official code, on purpose:
     there as everywhere): with it the fused CPU attention kernel cannot be used. Set 0.1 for the official setting.
   * The never-called layers of the official checkpoint (``layers`` lists, ``point_level_cross_attention``, the
     key bias of the global graph) are not built.
+
+Extension (the retrospection paper's future work): ``memory=M > 0`` lets the target's decoder input attend to the
+target states of the last M steps of its rollout (``models/memory.py``) before it is decoded. ``memory=0`` (the
+default) builds nothing of it: the parameters and outputs are those of the model without the option.
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ import torch
 from omegaconf import MISSING
 from torch import nn
 
+from retrospect.config.schema import ranged
 from retrospect.losses import laplace as L
 from retrospect.models.base import Prediction, Predictor, StepInputs
 from retrospect.models.layers import (
@@ -49,6 +54,7 @@ from retrospect.models.layers import (
     lane_vector_features,
     mlp_head,
 )
+from retrospect.models.memory import LatentMemory, rollout_memory
 
 
 @dataclass
@@ -71,6 +77,7 @@ class LAformerConfig:
     lane_loss_weight: float = 0.9  # 0.9 nuScenes, 10 Argoverse
     offset_loss_weight: float = 5.0
     heading_loss_weight: float = 2.0
+    memory: int = ranged(0, ge=0)  # M: attend to the target states of the last M rollout steps; 0 = off
 
 
 CONFIG = LAformerConfig
@@ -120,7 +127,8 @@ class LAformer(Predictor):
 
     ``Prediction.aux``: ``stage1_loc`` (N, K, F, 2) before refinement (equal to loc when ``refine`` is off),
     ``lane_log_probs`` (N, F, L') per-step log-probabilities over lanes (L' = max(L, 1); padded lanes ~ -1e9),
-    ``lane_valid`` (N, L') and ``lanes`` (N, L', P, 2) as used, ``embedding`` (N, 2H) the target's decoder input.
+    ``lane_valid`` (N, L') and ``lanes`` (N, L', P, 2) as used, ``embedding`` (N, 2H) the target's decoder input;
+    with memory ``memory_entry`` (N, 3H), the state this step leaves for the memory of later steps.
     """
 
     def __init__(
@@ -140,6 +148,7 @@ class LAformer(Predictor):
         lane_loss_weight: float = 0.9,
         offset_loss_weight: float = 5.0,
         heading_loss_weight: float = 2.0,
+        memory: int = 0,
     ) -> None:
         super().__init__()
         h = hidden_dim
@@ -173,6 +182,12 @@ class LAformer(Predictor):
         self.decoder = ModeGRUDecoder(h, future_len)
         self.refinement = TrajectoryRefinement(h, future_len) if refine else None
         self.apply(init_weights)
+        # built after the rest is initialised: every other parameter comes from the same random draws as without it
+        self.memory_size = memory
+        self.memory = LatentMemory(2 * h, 3 * h, memory) if memory > 0 else None
+        if self.memory is not None:
+            self.memory.apply(init_weights)
+            self.memory.zero_output()
 
     # -- encoder -------------------------------------------------------------------------------------------------
     def encode(self, inputs: StepInputs) -> dict[str, torch.Tensor]:
@@ -229,6 +244,15 @@ class LAformer(Predictor):
             local, enc["global_"], enc["lane_states"], enc["lane_valid"]
         )
         n, h, k = local.shape[0], self.hidden_dim, self.num_modes
+        extra = {}
+        if self.memory is not None:
+            # what this step leaves behind: its state without memory (so every step is computed in this one pass)
+            entry = torch.cat([embedding, local], dim=-1)
+            view = inputs.memory
+            if view is None:
+                view = rollout_memory(entry, inputs.num_steps, inputs.transforms, self.memory_size)
+            embedding = self.memory(embedding, view)
+            extra["memory_entry"] = entry
         modes = self.mode_proj(embedding).view(n, k, h)
         logits = self.pi(torch.cat([local[:, None].expand(n, k, h), modes], dim=-1)).squeeze(-1)  # (N, K)
         if self.latent is not None:
@@ -252,6 +276,7 @@ class LAformer(Predictor):
                 "lane_valid": enc["lane_valid"],
                 "lanes": enc["lanes"],
                 "embedding": embedding,
+                **extra,
             },
         )
 

@@ -23,6 +23,8 @@ from retrospect.models.layers import MLP, MaskedMultiheadAttention, PredictorInp
 POSITION_SCALE = 0.1
 #: Per memory token: where the remembered step's frame lies in the current one (x, y, cos and sin of its heading).
 POSE_FEATURES = ("dx", "dy", "cos_heading", "sin_heading")
+#: Heads of the memory's cross-attention (the query, 2 x hidden_dim for LAformer, splits evenly into them).
+MEMORY_HEADS = 4
 
 
 @dataclass
@@ -71,9 +73,9 @@ class LatentMemory(nn.Module):
     """``forward(query (N, D), view) -> (N, D)``: the query plus a cross-attention over the remembered steps' tokens
     (entry MLP + pose MLP + sinusoidal age), through an output layer that starts at zero."""
 
-    def __init__(self, query_dim: int, entry_dim: int, size: int, heads: int) -> None:
+    def __init__(self, query_dim: int, entry_dim: int, size: int, heads: int = MEMORY_HEADS) -> None:
         super().__init__()
-        self.size, self.query_dim = size, query_dim
+        self.size, self.query_dim, self.entry_dim = size, query_dim, entry_dim
         self.entry = MLP(entry_dim, query_dim)
         self.pose = mlp_head(len(POSE_FEATURES), query_dim, query_dim)
         self.attention = MaskedMultiheadAttention(query_dim, heads)

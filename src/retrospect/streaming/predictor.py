@@ -4,7 +4,8 @@ Feed a scene with ``set_map(lanes)`` once and ``step(frame)`` for every frame. A
 track has T_h + 1 frames (its first step, as the first step of an offline rollout) and every ``stride`` frames after
 that, whenever it is measured then; all targets due at a frame go through the predictor in one batch, then through
 the head with their error buffers, and the most likely corrected mode is stored for the buffer of later steps (as in
-``ClosedLoopSystem.rollout``). State is bounded: agents and targets unseen for the stored window are forgotten.
+``ClosedLoopSystem.rollout``). A predictor with latent memory gets each target's entries of its last M steps and
+leaves this step's. State is bounded: agents and targets unseen for the stored window are forgotten.
 """
 
 from __future__ import annotations
@@ -21,7 +22,8 @@ from retrospect.data.scenario import AgentType, LaneMap
 from retrospect.errors import StreamingConfigError
 from retrospect.heads.buffer import BufferView, ErrorBuffer
 from retrospect.streaming.buffer_view import live_buffer_view
-from retrospect.streaming.state import AgentTracks, Frame, PastPrediction, TargetState
+from retrospect.streaming.memory_view import live_memory_view
+from retrospect.streaming.state import AgentTracks, Frame, MemoryEntry, PastPrediction, TargetState
 from retrospect.streaming.views import step_views
 from retrospect.systems.closed_loop import ClosedLoopSystem
 
@@ -106,8 +108,10 @@ class StreamingPredictor:
         self.system = system.eval()
         self.spec, self.policy = spec, policy or TargetPolicy()
         self.buffer_size = system.buffer_size if system.head is not None else 0
-        # what a step reads: the history window, and the frames measured since the oldest buffer entry
-        self.window = max(spec.history + 1, self.buffer_size * spec.stride)
+        self.memory_size = getattr(system.predictor, "memory_size", 0)  # steps of latent memory (LAformer memory=M)
+        # what a step reads: the history window, the frames measured since the oldest buffer entry, and a target kept
+        # as long as its oldest memory entry can be read
+        self.window = max(spec.history + 1, self.buffer_size * spec.stride, self.memory_size * spec.stride)
         self.reset()
 
     @classmethod
@@ -138,7 +142,8 @@ class StreamingPredictor:
     def state_size(self) -> dict[str, int]:
         """What is held now: agents, slot capacity, targets, stored predictions (all bounded over a drive)."""
         return {"agents": len(self.tracks), "capacity": self.tracks.capacity, "targets": len(self.targets),
-                "predictions": sum(len(t.predictions) for t in self.targets.values())}  # fmt: skip
+                "predictions": sum(len(t.predictions) for t in self.targets.values()),
+                "memory": sum(len(t.memory) for t in self.targets.values())}  # fmt: skip
 
     # ---- one frame ---------------------------------------------------------------------------------------------
     def step(self, frame: Frame) -> list[LivePrediction]:
@@ -150,7 +155,8 @@ class StreamingPredictor:
         slots = self.tracks.add(frame)
         for agent, slot, chosen in zip(frame.ids, slots, self.policy.chooses(frame)):
             if chosen and agent not in self.targets:
-                self.targets[agent] = TargetState.new(agent, int(self.tracks.first_seen[slot]), self.buffer_size)
+                self.targets[agent] = TargetState.new(agent, int(self.tracks.first_seen[slot]), self.buffer_size,
+                                                      self.memory_size)  # fmt: skip
         due = [t for t in self.targets.values() if self._due(t, now)]
         return self._predict(due, now) if due else []
 
@@ -163,7 +169,13 @@ class StreamingPredictor:
     def _predict(self, due: list[TargetState], now: int) -> list[LivePrediction]:
         slots = np.array([self.tracks.slot_of[t.agent_id] for t in due])
         views = step_views(self.tracks, slots, now, self.spec, self.segments)
+        if self.memory_size:
+            views.inputs.memory = live_memory_view(due, views.poses, now, self.memory_size, self.spec.stride,
+                                                   self.system.predictor.memory.entry_dim)  # fmt: skip
         pred = self.system.predictor(views.inputs)
+        if self.memory_size:
+            for i, target in enumerate(due):
+                target.memory.append(MemoryEntry(now, views.poses[i], pred.aux["memory_entry"][i].clone()))
         loc, probs = pred.loc, pred.probs
         n, k, f = loc.shape[:3]
         b = max(self.buffer_size, 1)

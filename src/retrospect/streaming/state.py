@@ -1,5 +1,5 @@
 """What a live predictor remembers, all of it bounded: the last frames of every agent and each target's last
-predictions.
+predictions (and, for a predictor with latent memory, its last memory entries).
 
 ``AgentTracks`` holds the agents seen in the last ``window`` frames in fixed arrays indexed by slot, with a ring over
 time (column ``t % window`` holds frame t); an agent unseen for ``window`` frames gives its slot back. A long drive
@@ -161,13 +161,25 @@ class PastPrediction:
 
 
 @dataclass
+class MemoryEntry:
+    """The state one step of a target left for its predictor's latent memory (``models/memory.py``): made at frame
+    ``index`` from ``pose`` (x, y, yaw; world); ``entry`` (E,) in that pose's frame."""
+
+    index: int
+    pose: np.ndarray
+    entry: torch.Tensor
+
+
+@dataclass
 class TargetState:
-    """A tracked target: its agent's id and its last ``maxlen`` predictions (older ones can never be shown)."""
+    """A tracked target: its agent's id, its last ``maxlen`` predictions (older ones can never be shown) and its
+    last memory entries (as many as the predictor's memory reads)."""
 
     agent_id: str
     first_seen: int
     predictions: deque = field(default_factory=deque)
+    memory: deque = field(default_factory=lambda: deque(maxlen=0))
 
     @staticmethod
-    def new(agent_id: str, first_seen: int, buffer_size: int) -> "TargetState":
-        return TargetState(agent_id, first_seen, deque(maxlen=max(buffer_size, 1)))
+    def new(agent_id: str, first_seen: int, buffer_size: int, memory_size: int = 0) -> "TargetState":
+        return TargetState(agent_id, first_seen, deque(maxlen=max(buffer_size, 1)), deque(maxlen=memory_size))

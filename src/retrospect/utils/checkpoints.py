@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import importlib
+import inspect
 from pathlib import Path
 
 import torch
@@ -35,6 +37,8 @@ def load_predictor_weights(predictor: torch.nn.Module, path: str | Path, model_c
     allow_config_types()
     ckpt = torch.load(path, map_location="cpu", weights_only=True)
     stored = (ckpt.get("hyper_parameters") or {}).get("model")
+    if stored is not None:
+        stored, model_config = with_defaults(stored), with_defaults(model_config)
     if stored is not None and stored != model_config:
         diff = sorted(k for k in set(stored) | set(model_config) if stored.get(k) != model_config.get(k))
         raise PredictorCheckpointError(
@@ -47,6 +51,19 @@ def load_predictor_weights(predictor: torch.nn.Module, path: str | Path, model_c
     if not weights:
         raise PredictorCheckpointError(f"{path} has no '{prefix}*' weights: not a retrospect training checkpoint")
     predictor.load_state_dict(weights)
+
+
+def with_defaults(model_config: dict) -> dict:
+    """``model_config`` with its class's constructor defaults for the arguments it does not set: a checkpoint written
+    before an option existed (e.g. LAformer's ``memory``, 0 = off) holds the same predictor as a config that sets the
+    option to its default."""
+    module, _, name = str(model_config.get("_target_", "")).rpartition(".")
+    try:
+        params = inspect.signature(getattr(importlib.import_module(module), name)).parameters.values()
+    except (KeyError, ImportError, ValueError, TypeError):  # no importable class: compare the configs as they are
+        return dict(model_config)
+    defaults = {p.name: p.default for p in params if p.default is not inspect.Parameter.empty}
+    return {**defaults, **model_config}
 
 
 def checkpoint_epochs(path: str | Path) -> int | None:
