@@ -142,6 +142,22 @@ sweeps:
     of: interaction
     baseline_from: converge_interaction
     title: "Diagnostic: the INTERACTION heads with the buffer hidden"
+  # ---- Latent memory (the paper's future work): LAformer model.memory=6 (the target states of its last 6 steps), ----
+  # ---- alone and under Ret-C; memory trains with the predictor, so all four train in one stage, same recipe     ----
+  memory:
+    train: ["experiment=sumo_converge", "head=none,ret_c", "model.memory=0,6"]
+    title: "Latent memory on SUMO: none, memory only, Ret-C, Ret-C + memory, each trained in one stage from scratch (experiment=sumo_converge)"
+  blank_memory:
+    eval: ["eval.blank_buffer=true"]
+    of: memory
+    title: "Diagnostic: the memory sweep's checkpoints with the error buffer hidden at every step (the memory stays)"
+  memory_interaction:
+    train: ["experiment=interaction_converge", "head=none,ret_c", "model.memory=0,6"]
+    title: "Latent memory on INTERACTION: none, memory only, Ret-C, Ret-C + memory, each trained in one stage from scratch (experiment=interaction_converge)"
+  blank_memory_interaction:
+    eval: ["eval.blank_buffer=true"]
+    of: memory_interaction
+    title: "Diagnostic: the INTERACTION memory sweep's checkpoints with the error buffer hidden at every step"
 hydra:
   run:
     dir: ${out_dir}/.hydra_tables/${now:%Y-%m-%d_%H-%M-%S}

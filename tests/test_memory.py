@@ -182,3 +182,19 @@ def test_the_memory_option_is_range_checked_and_composes():
     assert compose_train(["model=laformer_argoverse"]).model.memory == 0
     with pytest.raises(ConfigValueError, match=r"model.memory=-1 is out of range"):
         validate_config(compose_train(["model=laformer_nuscenes", "model.memory=-1"]))
+
+
+# ---------------------------------------------------------------------------------------------------- the table
+def test_the_memory_table_compares_every_variant_with_the_plain_baseline(tmp_path):
+    from retrospect.tables.collect import collect_tables
+    from test_tables import scenario_errors, write_run
+
+    runs = {("none", 0): 1.00, ("none", 6): 0.95, ("ret_c", 0): 0.90, ("ret_c", 6): 0.85}
+    for (head, memory), ade in runs.items():
+        write_run(tmp_path, "memory", f"head={head},model.memory={memory},seed=0", head, [ade + 0.2, ade + 0.1, ade],
+                  memory=memory, per_scenario=scenario_errors(ade, seed=memory))  # fmt: skip
+    text = collect_tables(tmp_path, {"memory": {"train": [], "title": "Memory"}}).read_text()
+    rows = [line.split(" | ") for line in text.splitlines() if line.startswith("| ") and "minADE" not in line]
+    assert [r[0] for r in rows] == ["| baseline (no retrospection)", "| memory (M=6)", "| Ret-C", "| Ret-C + memory (M=6)"]
+    assert [r[5] for r in rows] == ["", "-5.0 %", "-10.0 %", "-15.0 %"]  # each against the plain baseline
+    assert (tmp_path / "figures" / "memory_per_step.png").stat().st_size > 5_000

@@ -5,7 +5,7 @@ caption: "Profile `quick`: small budgets (400 training / 400 validation scenario
 seeds: [0]
 experiments: [physics, converge, main, blank, budget, buffer, one_stage, physics_retro, ood, ood_nearest, ood_all, ood_leader,
               converge_dense, dense, ood_dense, ood_leader_dense, physics_av, converge_av, argoverse, blank_av, physics_interaction, converge_interaction, interaction,
-              blank_interaction]
+              blank_interaction, memory, blank_memory, memory_interaction, blank_memory_interaction]
 common: ["data.limit_train=400", "data.limit_val=400"]
 overrides:
   converge: ["trainer.max_epochs=4"]
@@ -20,3 +20,5 @@ overrides:
   argoverse: ["trainer.max_epochs=3", "data.limit_train=200", "data.limit_val=200"]
   converge_interaction: ["trainer.max_epochs=3"]
   interaction: ["trainer.max_epochs=4"]
+  memory: ["trainer.max_epochs=3"]
+  memory_interaction: ["trainer.max_epochs=3"]

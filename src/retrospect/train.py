@@ -100,6 +100,7 @@ def result_record(cfg: DictConfig, system: ClosedLoopSystem, split: str, stage: 
         "dataset": cfg.data.name if "data" in cfg else system.hparams.data_name,
         "head": system.head_name,
         "model": system.hparams.model.get("_target_", "").rsplit(".", 1)[-1],
+        "memory": int(system.hparams.model.get("memory") or 0),  # LAformer's latent memory (M steps; 0: none)
         "K": system.num_modes,
         "B": system.buffer_size,
         "R": system.hparams.num_steps,

@@ -25,6 +25,18 @@ def head_label(head: str) -> str:
     return {"none": "baseline (no retrospection)", "ret_s": "Ret-S", "ret_c": "Ret-C"}.get(head, head)
 
 
+def run_label(head: str, memory: int) -> str:
+    """A row's name: its head, and the predictor's latent memory where it has one (LAformer ``model.memory``)."""
+    if not memory:
+        return head_label(head)
+    return f"memory (M={memory})" if head == "none" else f"{head_label(head)} + memory (M={memory})"
+
+
+def is_baseline(r: dict) -> bool:
+    """A run without retrospection and without memory: what the other rows of its table are compared with."""
+    return r["head"] == "none" and not r.get("memory")
+
+
 def load_records(results_dir: Path) -> dict[str, list[dict]]:
     """Sweep directory -> its run records (metrics.json contents, with ``run_dir`` added)."""
     records: dict[str, list[dict]] = {}
@@ -36,11 +48,11 @@ def load_records(results_dir: Path) -> dict[str, list[dict]]:
 
 
 def group(recs: list[dict]) -> dict[tuple, list[dict]]:
-    """Runs of the same configuration (model, head, B, K, dropout, blank) over seeds."""
+    """Runs of the same configuration (model, head, B, K, memory) over seeds."""
     out: dict[tuple, list[dict]] = defaultdict(list)
     for r in recs:
-        out[(r.get("physics", False), r.get("model"), r["head"], r["B"], r["K"])].append(r)
-    return dict(sorted(out.items(), key=lambda kv: (not kv[0][0], HEAD_ORDER.get(kv[0][2], 9), kv[0][3])))
+        out[(r.get("physics", False), r.get("model"), r["head"], r["B"], r["K"], r.get("memory", 0))].append(r)
+    return dict(sorted(out.items(), key=lambda kv: (not kv[0][0], HEAD_ORDER.get(kv[0][2], 9), kv[0][3], kv[0][5])))
 
 
 def _pm(values: list[float], digits: int = 3) -> str:
@@ -53,9 +65,9 @@ def _steps(runs: list[dict]) -> list[float]:
 
 
 def baseline_of(runs: list[dict], pool: list[dict]) -> list[dict]:
-    """The head=none runs of the same predictor (model) and data among ``pool``."""
+    """The baseline runs (head=none, no memory) of the same predictor (model) and data among ``pool``."""
     model, data, k = runs[0].get("model"), runs[0]["dataset"], runs[0]["K"]
-    return [r for r in pool if r["head"] == "none" and r.get("model") == model and r["dataset"] == data and r["K"] == k]
+    return [r for r in pool if is_baseline(r) and r.get("model") == model and r["dataset"] == data and r["K"] == k]
 
 
 def seed_pairs(runs: list[dict], base: list[dict]) -> list[tuple[Path, Path]]:
@@ -69,18 +81,18 @@ def main_table(title: str, recs: list[dict], pool: list[dict], reference: list[d
              "| model | K | B | seeds | minADE (final step) | vs. baseline | difference, 95 % CI (m) | minFDE | MR | "
              "minADE per step | per step / baseline |", "|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     notes = []
-    for (physics, _model, head, b, k), runs in group(recs).items():
+    for (physics, _model, head, b, k, memory), runs in group(recs).items():
         base = baseline_of(runs, pool)
         base_steps = _steps(base) if base else None
         rel = ci = ratios = ""
-        if base and head != "none":
+        if base and not is_baseline(runs[0]):
             rel = f"{100 * (mean_std([r['minADE'][-1] for r in runs])[0] / base_steps[-1] - 1):+.1f} %"
             ratios = " / ".join(f"{a / c:.2f}" for a, c in zip(_steps(runs), base_steps))
             diff = paired_differences(seed_pairs(runs, base))
             if diff is not None:
                 iv = bootstrap_interval(diff)
                 ci = f"{iv.mean:+.3f} [{iv.low:+.3f}, {iv.high:+.3f}]" + (" (contains 0)" if iv.contains_zero else "")
-        label = f"physics: {figures.physics_label(runs[0])}" if physics else head_label(head)
+        label = f"physics: {figures.physics_label(runs[0])}" if physics else run_label(head, memory)
         final = {m: _pm([r[m][-1] for r in runs]) for m in ("minADE", "minFDE", "MR")}
         per_step = " / ".join(f"{v:.3f}" for v in _steps(runs))
         lines.append(f"| {label} | {k} | {b if head != 'none' else '-'} | {len(runs)} | {final['minADE']} | {rel} | "
@@ -195,7 +207,7 @@ def collect_tables(results_dir: Path, sweeps: dict | None = None, caption: str =
             parts.append(buffer_table(title, full))
             figures.plot_buffer(full, [r for r in borrowed if r["head"] == "none"], fig_dir / f"{d}.png", title)
         else:
-            shown = recs + [r for r in borrowed if r["head"] == "none" and not any(x["head"] == "none" for x in recs)]
+            shown = recs + [r for r in borrowed if is_baseline(r) and not any(is_baseline(x) for x in recs)]
             refs = _refs(physics, recs)
             reference = [r for src in _list(spec.get("reference")) for r in records.get(src, [])] or None
             parts.append(main_table(title, refs + shown, refs + shown + borrowed, reference))
