@@ -151,3 +151,18 @@ def test_interrupted_two_stage_run_resumes_bit_for_bit_without_the_baseline(mode
     assert len(resumed.prediction_cache) == len(full.prediction_cache) == 24
     for sid, entry in full.prediction_cache.entries.items():
         assert not differences(entry, resumed.prediction_cache.entries[sid]), f"cached prediction of {sid} differs"
+
+
+def test_resumed_run_keeps_its_validation_curve(trained, tmp_path):
+    """Lightning's CSVLogger deletes metrics.csv when it starts: the resumed run must still have every epoch's
+    validation row, equal to the uninterrupted run's (the tables' convergence curves are read from it)."""
+    from retrospect.tables.runner import validation_curve
+
+    csv_log = [*MODELS["gru"], "logger=csv"]
+    trained(tmp_path / "full", *csv_log)
+    trained(tmp_path / "resumed", *csv_log, interrupt=(1, 1))
+    trained(tmp_path / "resumed", *csv_log, "ckpt_path=last")
+    assert (tmp_path / "resumed" / "csv" / "metrics.0.csv").is_file()  # the part before the interruption, kept
+    full, resumed = validation_curve(tmp_path / "full"), validation_curve(tmp_path / "resumed")
+    assert list(resumed["epoch"]) == list(range(EPOCHS))
+    assert resumed["val/minADE"].tolist() == full["val/minADE"].tolist()

@@ -23,25 +23,24 @@ from retrospect.config.schema import project_root, register_configs
 from retrospect.config.validation import validate_config
 from retrospect.errors import ConfigValueError
 from retrospect.systems.closed_loop import ClosedLoopSystem
-from retrospect.utils.checkpoints import allow_config_types
+from retrospect.utils.csv_log import keep_before_resume
 from retrospect.utils.run_info import write_metrics_json, write_per_scenario
 
 log = logging.getLogger("retrospect.train")
 register_configs()
-allow_config_types()
 CONFIG_DIR = str(Path(project_root()) / "conf")
 
 
 def build_system(cfg: DictConfig) -> ClosedLoopSystem:
+    """The system of a composed config. B goes to the system alone, K and T_f to the predictor alone (model config:
+    ``num_modes: ${K}``, ``future_len: ${data.future}``); the system builds the head with them."""
     # plain builtins only (enums as strings), so checkpoints load under torch's weights_only unpickler
     c = lambda node: OmegaConf.to_container(node, resolve=True, enum_to_str=True)  # noqa: E731
     return ClosedLoopSystem(
         model=c(cfg.model),
         head=c(cfg.head),
         buffer_size=cfg.B,
-        num_modes=cfg.K,
         num_steps=cfg.data.steps,
-        future_len=cfg.data.future,
         optimizer=c(cfg.optimizer),
         scheduler=c(cfg.scheduler) or None,
         metrics=c(cfg.metrics),
@@ -126,11 +125,12 @@ def run(cfg: DictConfig) -> dict:
     L.seed_everything(cfg.seed, workers=True)
     datamodule = build_datamodule(cfg.data)
     system = build_system(cfg)
-    trainer = build_trainer(cfg, output_dir)
     ckpt_path = cfg.ckpt_path
     last = Path(output_dir) / "checkpoints" / "last.ckpt"
     if ckpt_path == "last" or (cfg.resume and ckpt_path is None and last.is_file()):
         ckpt_path = str(last)
+        keep_before_resume(Path(output_dir))  # before the CSV logger starts (it deletes the curve so far)
+    trainer = build_trainer(cfg, output_dir)
     trainer.fit(system, datamodule=datamodule, ckpt_path=ckpt_path)
     best = trainer.checkpoint_callback.best_model_path if trainer.checkpoint_callback else ""
     if cfg.trainer.get("fast_dev_run"):

@@ -20,6 +20,7 @@ from joblib import Parallel, delayed
 
 from retrospect.config.schema import project_root
 from retrospect.tables.plan import Job
+from retrospect.utils.csv_log import read_csv_log
 
 log = logging.getLogger("retrospect.tables")
 
@@ -60,17 +61,20 @@ def run_jobs(jobs: list[Job], out_dir: Path, parallel: int) -> list[Path]:
 
 def validation_curve(run_dir: Path) -> pd.DataFrame | None:
     """Per epoch: val/minADE (final step), its mean over steps, and the learning rate, from the CSV log."""
-    path = run_dir / "csv" / "metrics.csv"
-    if not path.is_file():
+    df = read_csv_log(run_dir)
+    if df is None or "val/minADE" not in df:
         return None
-    df = pd.read_csv(path)
-    if "val/minADE" not in df:
-        return None
-    val = df.dropna(subset=["val/minADE"]).groupby("epoch")[["val/minADE", "val/minADE_mean"]].last()
+    # epochs that trained: the final validation of the best checkpoint (train.py) is logged one epoch later
+    trained = [c for c in df.columns if c.startswith("train/") and c.endswith("_epoch")]
+    epochs = df.dropna(subset=trained, how="all")["epoch"].unique() if trained else df["epoch"].dropna().unique()
+    val = df.dropna(subset=["val/minADE"])
+    val = val[val["epoch"].isin(epochs)].groupby("epoch")[["step", "val/minADE", "val/minADE_mean"]].last()
+    val = val.reset_index().astype({"epoch": int}).sort_values("step")
     lr_cols = [c for c in df.columns if c.startswith("lr-")]
-    if lr_cols:
-        val["lr"] = df.dropna(subset=[lr_cols[0]]).groupby("epoch")[lr_cols[0]].last()
-    return val.reset_index()
+    if lr_cols:  # LearningRateMonitor's rows carry a step but no epoch: each epoch's rate is the last one before its validation
+        lr = df.dropna(subset=[lr_cols[0]])[["step", lr_cols[0]]].sort_values("step").rename(columns={lr_cols[0]: "lr"})
+        val = pd.merge_asof(val, lr, on="step")
+    return val.drop(columns="step").reset_index(drop=True)
 
 
 def publish(run_dir: Path, out_dir: Path, results_dir: Path) -> Path:
