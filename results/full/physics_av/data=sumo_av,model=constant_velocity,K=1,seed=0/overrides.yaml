@@ -1,0 +1,4 @@
+- data=sumo_av
+- model=constant_velocity
+- K=1
+- seed=0

@@ -1,0 +1,4 @@
+- data=sumo_av
+- model=physics_fan
+- K=6
+- seed=0

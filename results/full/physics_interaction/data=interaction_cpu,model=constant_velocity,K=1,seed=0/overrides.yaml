@@ -1,0 +1,4 @@
+- data=interaction_cpu
+- model=constant_velocity
+- K=1
+- seed=0

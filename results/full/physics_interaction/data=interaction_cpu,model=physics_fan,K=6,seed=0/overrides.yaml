@@ -1,0 +1,4 @@
+- data=interaction_cpu
+- model=physics_fan
+- K=6
+- seed=0
