@@ -20,5 +20,5 @@ overrides:
   argoverse: ["trainer.max_epochs=3", "data.limit_train=200", "data.limit_val=200"]
   converge_interaction: ["trainer.max_epochs=3"]
   interaction: ["trainer.max_epochs=4"]
-  memory: ["trainer.max_epochs=3"]
-  memory_interaction: ["trainer.max_epochs=3"]
+  memory: ["trainer.max_epochs=2", "data.limit_train=200"]  # validation on the 400 of the blank-buffer evaluation
+  memory_interaction: ["trainer.max_epochs=2", "data.limit_train=200"]
