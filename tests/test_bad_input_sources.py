@@ -484,7 +484,8 @@ def test_every_source_has_one_option_set(data: str):
     import yaml
 
     from retrospect.config.schema import SOURCE_SCHEMAS
-    from retrospect.data.sources.common import BadInputPolicy, SourceConfig
+    from retrospect.data.sources.bad_input import BadInputPolicy
+    from retrospect.data.sources.base import SourceConfig
 
     source = yaml.safe_load((CONF / "data" / f"{data}.yaml").read_text())["source"]
     assert source["on_bad_input"] == "error" and "max_abs_coordinate" in source

@@ -133,9 +133,9 @@ def test_lanes_from_map_expansion(fixture_root):
 
 
 def test_lanes_agree_with_devkit_get_lanes_in_radius(fixture_root):
-    from retrospect.data.sources.nuscenes import _import_devkit
+    from retrospect.data.sources.nuscenes import import_devkit
 
-    _import_devkit()  # applies the matplotlib style workaround before static_layers imports map_api
+    import_devkit()  # applies the matplotlib style workaround before static_layers imports map_api
     from nuscenes.map_expansion.map_api import NuScenesMap
     from nuscenes.prediction.input_representation.static_layers import get_lanes_in_radius
 

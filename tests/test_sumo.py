@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import shutil
-from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +25,7 @@ from retrospect.data.sources.sumo.simulate import (
     run_sumo,
 )
 from retrospect.data.sources.sumo.source import RANGES, SumoConfigError, SumoSource, SumoSourceConfig
-from retrospect.errors import NoScenariosError, SimulationFailedError, SimulatorNotFoundError
+from retrospect.errors import ConfigValueError, NoScenariosError, SimulationFailedError, SimulatorNotFoundError
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 
@@ -283,16 +282,18 @@ def test_bad_settings_fail_at_construction(bad):
         SumoSource(**{**TINY, **bad})
 
 
-def test_constructor_defaults_match_schema():
-    import inspect
-
-    params = inspect.signature(SumoSource.__init__).parameters
-    schema = SumoSourceConfig(dt=0.5)
-    names = {f.name for f in fields(SumoSourceConfig)} - {"_target_"}
-    assert names == set(params) - {"self"}
-    for name in names - {"dt"}:
-        default = params[name].default
-        assert (list(default) if isinstance(default, tuple) else default) == getattr(schema, name), name
+def test_source_is_built_from_its_config_or_its_fields():
+    """The options are declared once, in SumoSourceConfig: the keyword form (Hydra's) builds the same source."""
+    by_config = SumoSource(SumoSourceConfig(**TINY))
+    by_keywords = SumoSource(**TINY)
+    assert by_config.config == by_keywords.config
+    assert (by_config.network, by_config.drivers, by_config.num_networks) == (
+        by_keywords.network, by_keywords.drivers, by_keywords.num_networks)
+    assert SumoSource(SumoSourceConfig(**TINY), val_networks=3).num_networks["val"] == 3
+    with pytest.raises(ConfigValueError, match=r"data\.source\.networks is not an option of SumoSourceConfig"):
+        SumoSource(**TINY, networks=3)
+    with pytest.raises(ConfigValueError, match=r"data\.source\.dt is required"):
+        SumoSource(**{k: v for k, v in TINY.items() if k != "dt"})
 
 
 @pytest.mark.parametrize("profile,dt,window", [("sumo", 0.5, 23), ("sumo_av", 0.1, 51)])

@@ -9,6 +9,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
+from retrospect.data.sources.nuscenes.devkit import devkit_import
 from retrospect.errors import MissingExtraError, SubmissionError
 from retrospect.submission.benchmarks import BENCHMARKS
 from retrospect.submission.forecasts import Forecast, check_read_back
@@ -17,15 +18,8 @@ from retrospect.submission.forecasts import Forecast, check_read_back
 def prediction_class() -> Any:
     """The devkit's ``Prediction``; a missing devkit is a named error telling how to install it."""
     try:
-        import matplotlib.pyplot as plt
-
-        # nuscenes-devkit <= 1.1.x calls plt.style.use('seaborn-whitegrid') at import, a style matplotlib >= 3.6
-        # removed: a no-op while importing (as the nuScenes source does)
-        original, plt.style.use = plt.style.use, lambda *args, **kwargs: None
-        try:
+        with devkit_import():  # the devkit's matplotlib side effect, as the nuScenes source imports it
             from nuscenes.eval.prediction.data_classes import Prediction
-        finally:
-            plt.style.use = original
     except ImportError as e:
         raise MissingExtraError(f"the nuScenes submission needs the nuScenes devkit ({e}); install it with: pip "
                                 "install retrospect[nuscenes]") from e  # fmt: skip

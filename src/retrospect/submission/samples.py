@@ -47,19 +47,10 @@ def submission_rollouts(source: Any, benchmark: Benchmark, split: str, spec: Rol
 def observed_rollouts(source: Any, benchmark: Benchmark, split: str, spec: RolloutSpec,
                       discards: DiscardCounter) -> Iterator[RolloutSample]:  # fmt: skip
     """Each target's rollout ending at the observation end, from the observed frames alone (module docstring)."""
-    source.check_split(split)
-    source.stats.clear()
     end = benchmark.observed_end_column(source)
     # the recording a source loads: up to the observation end (AV1 cuts its grid to this window; AV2 reads all)
     load_spec = dataclasses.replace(spec, history=end, future=0, steps=1, stride=1)
-    for item in source.items(split):
-        loaded = source.checked(item, discards, load_spec)
-        if loaded is None:
-            continue
-        recording, targets = loaded
-        if not targets:
-            discards["no_target_in_scenario"] += 1
-            continue
+    for _, recording, targets in source.checked_items(split, discards, load_spec):
         if recording.num_steps <= end:
             discards["shorter_than_observation"] += 1
             continue

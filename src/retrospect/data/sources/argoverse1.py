@@ -31,8 +31,7 @@ from retrospect.data.plausibility import time_axis_problem
 from retrospect.data.rollout import DiscardCounter, RolloutSample, RolloutSpec, build_rollout
 from retrospect.data.scenario import AgentType, LaneMap, Recording, Scenario
 from retrospect.data.sources.argoverse1_map import CityLaneMap, city_map_path, load_vector_map
-from retrospect.data.sources.base import RecordingSource
-from retrospect.data.sources.common import BadInputPolicy, SourceConfig
+from retrospect.data.sources.base import RecordingSource, SourceConfig
 from retrospect.data.sources.files import (
     existing_folder,
     file_signature,
@@ -107,35 +106,21 @@ class Argoverse1Source(RecordingSource):
     """Argoverse 1 forecasting sequences as rollouts of their AGENT; see the module docstring."""
 
     name = "Argoverse 1"
+    Config = Argoverse1SourceConfig
 
-    def __init__(
-        self,
-        root: str,
-        split_dirs: dict[str, str] | None = None,
-        val_fraction: float = 0.2,
-        split_seed: int = 0,
-        limit_files: int | None = None,
-        map_dir: str | None = None,
-        dt: float = 0.1,
-        max_gap: float = 0.3,
-        edge_tolerance: float = 0.05,
-        grid_tolerance: float = 0.01,
-        heading_lag: int = 5,
-        heading_min_displacement: float = 0.5,
-        map_margin: float = 10.0,
-        on_bad_input: BadInputPolicy | str = BadInputPolicy.error,
-        max_abs_coordinate: float = 1.0e6,
-    ) -> None:
+    def __init__(self, config: Argoverse1SourceConfig | None = None, /, **options: Any) -> None:
+        """From an ``Argoverse1SourceConfig`` or, as Hydra instantiates ``data.source``, from its fields."""
+        cfg = self.configure(config, options)
         self.root = existing_folder(
-            root, lambda folder: DataSourceError(f"Argoverse 1 root {folder} is not a folder; set data.source.root")
+            cfg.root, lambda folder: DataSourceError(f"Argoverse 1 root {folder} is not a folder; set data.source.root")
         )
-        if not dt > 0 or not max_gap > 0 or heading_lag < 1:
+        if not cfg.dt > 0 or not cfg.max_gap > 0 or cfg.heading_lag < 1:
             raise DataSourceError(
-                f"need dt > 0, max_gap > 0, heading_lag >= 1 (got {dt}, {max_gap}, {heading_lag})"
+                f"need dt > 0, max_gap > 0, heading_lag >= 1 (got {cfg.dt}, {cfg.max_gap}, {cfg.heading_lag})"
             )
-        if not 0.0 <= val_fraction <= 1.0:
-            raise DataSourceError(f"data.source.val_fraction must lie in [0, 1], got {val_fraction}")
-        self.shared_options(on_bad_input, max_abs_coordinate)
+        if not 0.0 <= cfg.val_fraction <= 1.0:
+            raise DataSourceError(f"data.source.val_fraction must lie in [0, 1], got {cfg.val_fraction}")
+        split_dirs = cfg.split_dirs
         if split_dirs is not None and (
             not isinstance(split_dirs, Mapping) or not all(isinstance(v, str) for v in split_dirs.values())
         ):
@@ -144,17 +129,17 @@ class Argoverse1Source(RecordingSource):
                 "'data.source.split_dirs={train: train/data, val: val/data}', or be null (one folder, val_fraction)"
             )
         self.split_dirs = {str(k): v for k, v in split_dirs.items()} if split_dirs else None
-        self.val_fraction = float(val_fraction)
-        self.split_seed = int(split_seed)
-        self.limit_files = limit_files
-        self.map_dir = Path(map_dir).expanduser().resolve() if map_dir else None
-        self.dt = float(dt)
-        self.max_gap = float(max_gap)
-        self.edge_tolerance = float(edge_tolerance)
-        self.grid_tolerance = float(grid_tolerance)
-        self.heading_lag = int(heading_lag)
-        self.heading_min_displacement = float(heading_min_displacement)
-        self.map_margin = float(map_margin)
+        self.val_fraction = float(cfg.val_fraction)
+        self.split_seed = int(cfg.split_seed)
+        self.limit_files = cfg.limit_files
+        self.map_dir = Path(cfg.map_dir).expanduser().resolve() if cfg.map_dir else None
+        self.dt = float(cfg.dt)
+        self.max_gap = float(cfg.max_gap)
+        self.edge_tolerance = float(cfg.edge_tolerance)
+        self.grid_tolerance = float(cfg.grid_tolerance)
+        self.heading_lag = int(cfg.heading_lag)
+        self.heading_min_displacement = float(cfg.heading_min_displacement)
+        self.map_margin = float(cfg.map_margin)
         self._maps: dict[str, CityLaneMap] = {}
         self._split_files = self._assign_splits()
         self._split_of = {path: split for split, files in self._split_files.items() for path in files}
@@ -410,4 +395,3 @@ class Argoverse1Source(RecordingSource):
                 "velocity": VELOCITY_METHOD, **self.shared_settings(),
             },
         }  # fmt: skip
-

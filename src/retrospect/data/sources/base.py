@@ -5,6 +5,9 @@ files: an adapter says which items (files, folders, scenes) a split has and how 
 with its target agents; the loop applies what every source must do the same way: the split check, the bad-input
 policy for unreadable items (``on_bad_input``), the physical plausibility check of every track
 (``retrospect.data.plausibility``), the recording's own validation, and the rollout cutting.
+
+An adapter's options are its config dataclass (``Config``, extending ``SourceConfig``), declared once: the adapter
+is built from that config or, as Hydra instantiates ``data.source``, from its fields as keyword arguments.
 """
 
 from __future__ import annotations
@@ -13,14 +16,16 @@ import logging
 from abc import ABC, abstractmethod
 from collections import Counter
 from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
 from typing import Any, ClassVar, Protocol
 
 import numpy as np
 
+from retrospect.config.options import options_config
 from retrospect.data.plausibility import drop_agents, find_implausible
 from retrospect.data.rollout import DiscardCounter, RolloutSample, RolloutSpec, cut_rollouts
 from retrospect.data.scenario import AgentType, Recording
-from retrospect.data.sources.common import BadInputPolicy, BadPolicy, bad_input_policy
+from retrospect.data.sources.bad_input import BadInputPolicy, BadPolicy, bad_input_policy
 from retrospect.data.sources.splits import check_split
 from retrospect.errors import BadInputError, DataSourceError, ImplausibleTrackError
 
@@ -47,6 +52,21 @@ class ScenarioSource(Protocol):
 
     def fingerprint(self) -> dict:
         ...
+
+
+@dataclass
+class SourceConfig:
+    """Options of ``data.source`` that every real-data source has (each adapter's schema extends this)."""
+
+    on_bad_input: BadInputPolicy = BadInputPolicy.error  # error | skip (drop and count by reason)
+    max_abs_coordinate: float = 1.0e6  # m; a larger |x| or |y| is a corrupt value
+
+
+def check_choice(name: str, value: str, allowed: tuple[str, ...]) -> str:
+    """``value`` if it is one of ``allowed``, else a named error about ``data.source.<name>``."""
+    if value not in allowed:
+        raise DataSourceError(f"data.source.{name}={value!r} is not one of {allowed}; set it to one of them")
+    return value
 
 
 _ROAD_USERS = frozenset({int(AgentType.VEHICLE), int(AgentType.PEDESTRIAN), int(AgentType.CYCLIST)})
@@ -85,22 +105,32 @@ def plausible_recording(
 class RecordingSource(ABC):
     """Base of the real-data adapters: items per split -> ``load`` -> shared checks -> ``cut``.
 
-    A subclass sets ``name`` (used in messages), ``splits``, ``dt`` and calls ``shared_options`` in its
-    constructor; it implements ``items`` (what a split holds), ``load`` (one item -> ``(Recording, targets)``, bad
-    input raised as a ``BadInputError`` naming file and key, or counted through ``BadPolicy`` where only a part of
-    the item is bad) and ``fingerprint``; it may override ``cut`` (default: ``cut_rollouts`` of every target,
-    windows every ``hop`` steps) and ``describe`` (how an item is named in messages).
+    A subclass sets ``name`` (used in messages), ``Config`` (its schema), ``splits`` and ``dt``; its constructor
+    takes ``(config=None, /, **options)`` and starts with ``cfg = self.configure(config, options)``. It implements
+    ``items`` (what a split holds), ``load`` (one item -> ``(Recording, targets)``, bad input raised as a
+    ``BadInputError`` naming file and key, or counted through ``BadPolicy`` where only a part of the item is bad)
+    and ``fingerprint``; it may override ``cut`` (default: ``cut_rollouts`` of every target, windows every ``hop``
+    steps) and ``describe`` (how an item is named in messages).
     """
 
     name: ClassVar[str]
+    Config: ClassVar[type[SourceConfig]]
     #: errors the skip policy never swallows (e.g. a pickle asking for a forbidden global: a security problem)
     never_skip: ClassVar[tuple[type[BaseException], ...]] = ()
     splits: tuple[str, ...]
     dt: float
 
+    def configure(self, config: SourceConfig | None, options: dict[str, Any]) -> Any:
+        """The adapter's config (``config``, or ``Config(**options)``), kept as ``self.config``, with the options
+        every source has checked and stored (``shared_options``)."""
+        cfg = self.config = options_config(self.Config, config, options, "data.source.")
+        self.shared_options(cfg.on_bad_input, cfg.max_abs_coordinate, getattr(cfg, "hop", None),
+                            getattr(cfg, "min_target_displacement", 0.0))  # fmt: skip
+        return cfg
+
     def shared_options(self, on_bad_input: BadInputPolicy | str, max_abs_coordinate: float,
                        hop: int | None = None, min_target_displacement: float = 0.0) -> None:  # fmt: skip
-        """Check and store the options every source has (see ``common.SourceConfig``)."""
+        """Check and store the options every source has (see ``SourceConfig``)."""
         self.on_bad_input = bad_input_policy(on_bad_input)
         if not float(max_abs_coordinate) > 0:
             raise DataSourceError(f"data.source.max_abs_coordinate={max_abs_coordinate} must be positive")
@@ -168,9 +198,10 @@ class RecordingSource(ABC):
         recording.validate()
         return recording, targets
 
-    def rollouts(self, split: str, spec: RolloutSpec, discards: DiscardCounter, seed: int) -> Iterator[RolloutSample]:
-        """Every item's rollouts, in item order (``seed`` unused: the sources are not random; splits have their
-        own seeds so that runs with different training seeds share one validation set)."""
+    def checked_items(self, split: str, discards: DiscardCounter,
+                      spec: RolloutSpec | None) -> Iterator[tuple[Any, Recording, list[int]]]:  # fmt: skip
+        """``(item, recording, targets)`` of every item of ``split`` that passes the shared checks and has a target
+        (one without is counted as ``no_target_in_scenario``), in item order; resets ``stats``."""
         self.check_split(split)
         self.stats.clear()
         for item in self.items(split):
@@ -181,6 +212,12 @@ class RecordingSource(ABC):
             if not targets:
                 discards["no_target_in_scenario"] += 1
                 continue
+            yield item, recording, targets
+
+    def rollouts(self, split: str, spec: RolloutSpec, discards: DiscardCounter, seed: int) -> Iterator[RolloutSample]:
+        """Every item's rollouts, in item order (``seed`` unused: the sources are not random; splits have their
+        own seeds so that runs with different training seeds share one validation set)."""
+        for item, recording, targets in self.checked_items(split, discards, spec):
             yield from self.cut(item, recording, targets, spec, discards)
 
     def recordings(self, split: str, discards: DiscardCounter | None = None) -> Iterator[Recording]:

@@ -1,9 +1,7 @@
 """The embedded default data source: SUMO traffic generated locally, one random network per simulation.
 
-Network ``i`` of split ``s`` is drawn from ``stable_seed(seed, s, i)``, so train and val never share a network
-and
-the same data seed always gives identical arrays. Networks are simulated in parallel processes (each in its
-own
+Network ``i`` of split ``s`` is drawn from ``stable_seed(seed, s, i)``, so train and val never share a network and
+the same data seed always gives identical arrays. Networks are simulated in parallel processes (each in its own
 temporary directory) and their rollouts are yielded in network order.
 """
 
@@ -15,18 +13,19 @@ import multiprocessing
 import tempfile
 import time
 from collections import Counter
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
-from typing import Iterator, List, Optional, Sequence
+from typing import Any, Iterator, List, Optional
 
 import numpy as np
 from omegaconf import MISSING
 from tqdm import tqdm
 
+from retrospect.config.options import options_config
 from retrospect.data.rollout import DiscardCounter, RolloutSample, RolloutSpec, cut_rollouts
 from retrospect.data.scenario import Recording
+from retrospect.data.sources.bad_input import BadInputPolicy
 from retrospect.data.sources.base import plausible_recording
-from retrospect.data.sources.common import BadInputPolicy
 from retrospect.data.sources.sumo.demand import (
     DemandSettings,
     DriverSettings,
@@ -52,9 +51,8 @@ class SumoConfigError(DataSourceError, ValueError):
     """A SUMO source setting is out of range or inconsistent."""
 
 
-# : Defaults of the list-valued settings, shared by the schema and the constructor. (lo, hi) pairs are ranges
-# drawn
-#: from uniformly, per network (network, demand) or per driver type (traits).
+#: Defaults of the list-valued settings of ``SumoSourceConfig``. (lo, hi) pairs are ranges drawn from uniformly, per
+#: network (network, demand) or per driver type (traits).
 RANGES: dict[str, tuple] = dict(
     layouts=("grid", "spider", "random"),
     junction_types=("traffic_light", "priority", "right_before_left"),
@@ -63,11 +61,7 @@ RANGES: dict[str, tuple] = dict(
     speed_limit=(11.1, 16.7),  # m/s (40-60 km/h)
     network_size=(3, 4),  # see NetworkSpec.size
     insertion_density=(400.0, 800.0),  # vehicles / h / km of road
-    car_follow_models=(
-        "IDM",
-        "IDM",
-        "Krauss",
-    ),  # SUMO's IDM ignores sigma; Krauss drivers carry the imperfection
+    car_follow_models=("IDM", "IDM", "Krauss"),  # SUMO's IDM ignores sigma; Krauss drivers carry the imperfection
     speed_factor=(0.7, 1.3),  # x speed limit
     accel=(1.0, 4.0),  # m/s^2
     decel=(2.5, 6.0),  # m/s^2
@@ -79,6 +73,10 @@ RANGES: dict[str, tuple] = dict(
     vehicle_length=(3.8, 5.4),  # m
     vehicle_width=(1.65, 2.0),  # m
 )
+
+
+#: The driver traits drawn per type from a (lo, hi) range (``DriverSettings`` besides its count and models).
+DRIVER_RANGES = tuple(f.name for f in fields(DriverSettings) if f.name not in ("num_driver_types", "car_follow_models"))
 
 
 def _range(name: str):
@@ -126,9 +124,7 @@ class SumoSourceConfig:
     time_to_teleport: float = 120.0  # s
     # Rollout cutting.
     hop: Optional[int] = None  # steps between window starts of one target (None: the rollout window)
-    min_target_displacement: float = (
-        2.0  # m over the target's current..future span; less is "target_stationary"
-    )
+    min_target_displacement: float = 2.0  # m over the target's current..future span; less is "target_stationary"
     max_speed: float = 60.0  # m/s; a larger step-to-step jump splits a track
     # Execution.
     num_workers: int = 2  # processes, one network each at a time
@@ -261,83 +257,33 @@ def _pairs(values, name: str, cast=float) -> tuple:
 class SumoSource:
     """Scenario source that simulates traffic with SUMO. See ``SumoSourceConfig`` for the settings."""
 
+    Config = SumoSourceConfig
     splits: tuple[str, ...] = ("train", "val")
 
-    def __init__(
-        self,
-        dt: float,
-        train_networks: int = SumoSourceConfig.train_networks,
-        val_networks: int = SumoSourceConfig.val_networks,
-        duration: float = SumoSourceConfig.duration,
-        warmup: float = SumoSourceConfig.warmup,
-        layouts: Sequence[str] = RANGES["layouts"],
-        junction_types: Sequence[str] = RANGES["junction_types"],
-        lane_numbers: Sequence[int] = RANGES["lane_numbers"],
-        edge_length: Sequence[float] = RANGES["edge_length"],
-        speed_limit: Sequence[float] = RANGES["speed_limit"],
-        network_size: Sequence[int] = RANGES["network_size"],
-        random_lane_fraction: float = SumoSourceConfig.random_lane_fraction,
-        insertion_density: Sequence[float] = RANGES["insertion_density"],
-        fringe_factor: float = SumoSourceConfig.fringe_factor,
-        min_trip_distance: float = SumoSourceConfig.min_trip_distance,
-        num_driver_types: int = SumoSourceConfig.num_driver_types,
-        car_follow_models: Sequence[str] = RANGES["car_follow_models"],
-        speed_factor: Sequence[float] = RANGES["speed_factor"],
-        accel: Sequence[float] = RANGES["accel"],
-        decel: Sequence[float] = RANGES["decel"],
-        tau: Sequence[float] = RANGES["tau"],
-        sigma: Sequence[float] = RANGES["sigma"],
-        min_gap: Sequence[float] = RANGES["min_gap"],
-        lc_speed_gain: Sequence[float] = RANGES["lc_speed_gain"],
-        lc_assertive: Sequence[float] = RANGES["lc_assertive"],
-        vehicle_length: Sequence[float] = RANGES["vehicle_length"],
-        vehicle_width: Sequence[float] = RANGES["vehicle_width"],
-        step_length: float = SumoSourceConfig.step_length,
-        lanechange_duration: float = SumoSourceConfig.lanechange_duration,
-        time_to_teleport: float = SumoSourceConfig.time_to_teleport,
-        hop: Optional[int] = SumoSourceConfig.hop,
-        min_target_displacement: float = SumoSourceConfig.min_target_displacement,
-        max_speed: float = SumoSourceConfig.max_speed,
-        num_workers: int = SumoSourceConfig.num_workers,
-        sumo_home: Optional[str] = SumoSourceConfig.sumo_home,
-        work_dir: Optional[str] = SumoSourceConfig.work_dir,
-        progress: bool = SumoSourceConfig.progress,
-    ) -> None:
+    def __init__(self, config: SumoSourceConfig | None = None, /, **options: Any) -> None:
+        """From a ``SumoSourceConfig`` or, as Hydra instantiates ``data.source``, from its fields as keywords."""
+        cfg = self.config = options_config(SumoSourceConfig, config, options, "data.source.")
         try:
             self.network = NetworkSettings(
-                layouts=tuple(str(v) for v in layouts),
-                junction_types=tuple(str(v) for v in junction_types),
-                lane_numbers=_pairs(lane_numbers, "lane_numbers", int),
-                edge_length=_pairs(edge_length, "edge_length"),
-                speed_limit=_pairs(speed_limit, "speed_limit"),
-                network_size=_pairs(network_size, "network_size", int),
-                random_lane_fraction=float(random_lane_fraction),
+                layouts=tuple(str(v) for v in cfg.layouts),
+                junction_types=tuple(str(v) for v in cfg.junction_types),
+                lane_numbers=_pairs(cfg.lane_numbers, "lane_numbers", int),
+                edge_length=_pairs(cfg.edge_length, "edge_length"),
+                speed_limit=_pairs(cfg.speed_limit, "speed_limit"),
+                network_size=_pairs(cfg.network_size, "network_size", int),
+                random_lane_fraction=float(cfg.random_lane_fraction),
             )
             self.network.check()
             self.demand = DemandSettings(
-                insertion_density=_pairs(insertion_density, "insertion_density"),
-                fringe_factor=float(fringe_factor),
-                min_trip_distance=float(min_trip_distance),
+                insertion_density=_pairs(cfg.insertion_density, "insertion_density"),
+                fringe_factor=float(cfg.fringe_factor),
+                min_trip_distance=float(cfg.min_trip_distance),
             )
             self.demand.check()
             self.drivers = DriverSettings(
-                num_driver_types=int(num_driver_types),
-                car_follow_models=tuple(str(v) for v in car_follow_models),
-                **{
-                    name: _pairs(value, name)
-                    for name, value in dict(
-                        speed_factor=speed_factor,
-                        accel=accel,
-                        decel=decel,
-                        tau=tau,
-                        sigma=sigma,
-                        min_gap=min_gap,
-                        lc_speed_gain=lc_speed_gain,
-                        lc_assertive=lc_assertive,
-                        vehicle_length=vehicle_length,
-                        vehicle_width=vehicle_width,
-                    ).items()
-                },
+                num_driver_types=int(cfg.num_driver_types),
+                car_follow_models=tuple(str(v) for v in cfg.car_follow_models),
+                **{name: _pairs(getattr(cfg, name), name) for name in DRIVER_RANGES},
             )
             self.drivers.check()
         except SumoConfigError:
@@ -345,35 +291,35 @@ class SumoSource:
         except ValueError as e:
             raise SumoConfigError(f"data.source.{e}") from e
         self.simulation = SimulationSettings(
-            step_length=float(step_length),
-            lanechange_duration=float(lanechange_duration),
-            time_to_teleport=float(time_to_teleport),
+            step_length=float(cfg.step_length),
+            lanechange_duration=float(cfg.lanechange_duration),
+            time_to_teleport=float(cfg.time_to_teleport),
         )
-        self.dt = float(dt)
+        self.dt = float(cfg.dt)
         ratio = self.dt / self.simulation.step_length
         if not (self.dt > 0 and self.simulation.step_length > 0 and abs(ratio - round(ratio)) < 1e-6):
             raise SumoConfigError(
                 f"data.source.dt={self.dt} must be a positive multiple of data.source.step_length="
                 f"{self.simulation.step_length} (SUMO records fcd only at simulation steps)"
             )
-        for name, value in (("train_networks", train_networks), ("val_networks", val_networks)):
-            if int(value) < 1:
-                raise SumoConfigError(f"data.source.{name} must be >= 1, got {value}")
-        if not (duration > 0 and warmup >= 0):
+        for name in ("train_networks", "val_networks"):
+            if int(getattr(cfg, name)) < 1:
+                raise SumoConfigError(f"data.source.{name} must be >= 1, got {getattr(cfg, name)}")
+        if not (cfg.duration > 0 and cfg.warmup >= 0):
             raise SumoConfigError(
-                f"data.source.duration must be > 0 and warmup >= 0, got {duration}, {warmup}"
+                f"data.source.duration must be > 0 and warmup >= 0, got {cfg.duration}, {cfg.warmup}"
             )
-        if hop is not None and int(hop) < 1:
-            raise SumoConfigError(f"data.source.hop must be >= 1 or null, got {hop}")
-        self.num_networks = {"train": int(train_networks), "val": int(val_networks)}
-        self.duration, self.warmup = float(duration), float(warmup)
-        self.hop = None if hop is None else int(hop)
-        self.min_target_displacement = float(min_target_displacement)
-        self.max_speed = float(max_speed)
-        self.num_workers = max(int(num_workers), 1)
-        self.work_dir = None if work_dir is None else str(Path(work_dir).resolve())
-        self.progress = bool(progress)
-        self.sumo_home = sumo_home
+        if cfg.hop is not None and int(cfg.hop) < 1:
+            raise SumoConfigError(f"data.source.hop must be >= 1 or null, got {cfg.hop}")
+        self.num_networks = {"train": int(cfg.train_networks), "val": int(cfg.val_networks)}
+        self.duration, self.warmup = float(cfg.duration), float(cfg.warmup)
+        self.hop = None if cfg.hop is None else int(cfg.hop)
+        self.min_target_displacement = float(cfg.min_target_displacement)
+        self.max_speed = float(cfg.max_speed)
+        self.num_workers = max(int(cfg.num_workers), 1)
+        self.work_dir = None if cfg.work_dir is None else str(Path(cfg.work_dir).resolve())
+        self.progress = bool(cfg.progress)
+        self.sumo_home = cfg.sumo_home
         self._tools: SumoTools | None = None
         #: per split being generated: networks simulated and tracks split at teleports (reset by ``rollouts``)
         self.stats: Counter = Counter()
