@@ -40,3 +40,26 @@ def test_leader_dropout_hits_a_fraction_p_of_the_scenarios():
         draws.append(len(AgentDropout(0.25, seed=1, select="leader").dropped(sample)) > 0)
     assert abs(np.mean(draws) - 0.25) < 0.06
     assert len(AgentDropout(0.0, select="leader").dropped(straight_road())) == 0
+
+
+def test_every_dropout_selection_passes_the_schemas():
+    """The selections are declared once (transforms.SELECTIONS): ``eval=ood_leader`` and ``data.agent_dropout_select``
+    admit each of them."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    from retrospect.config.schema import project_root, register_configs
+    from retrospect.config.validation import range_problems
+    from retrospect.data.transforms import SELECTIONS
+
+    register_configs()
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=f"{project_root()}/conf", version_base="1.3"):
+        for name in ("ood", "ood_nearest", "ood_leader"):
+            cfg = compose("eval", overrides=[f"eval={name}", "model=constant_velocity", "K=1"])
+            assert range_problems(cfg) == [], name
+        for select in SELECTIONS:
+            cfg = compose("eval", overrides=[f"data.agent_dropout_select={select}", f"eval.agent_dropout_select={select}",
+                                             "model=constant_velocity", "K=1"])  # fmt: skip
+            assert range_problems(cfg) == [], select
+    GlobalHydra.instance().clear()

@@ -88,8 +88,8 @@ class SystemConfig:
 class EvalConfig:
     agent_dropout: float = ranged(0.0, ge=0, le=1)
     agent_dropout_seed: int = 0
-    # which agents: random (paper) | nearest (those closest to the target)
-    agent_dropout_select: str = ranged("random", choices=("random", "nearest"))
+    # which agents: random (paper) | nearest (those closest to the target) | leader (data/transforms.py)
+    agent_dropout_select: str = ranged("random", choices=DROPOUT_SELECTIONS)
     blank_buffer: bool = False  # diagnostic: hide the error buffer from the head at every step
 
 
