@@ -16,6 +16,7 @@ Timings are noisy when other processes share the CPU (note the load averages pri
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import time
 from collections import defaultdict
@@ -27,6 +28,7 @@ from omegaconf import OmegaConf
 
 import retrospect.streaming.predictor as live
 from retrospect.data.scenario import LANE_ATTRIBUTES, AgentType, LaneMap
+from retrospect.heads.ret_c import RetCConfig
 from retrospect.streaming.predictor import StreamingPredictor, TargetPolicy, spec_from_data_config
 from retrospect.streaming.state import Frame
 from retrospect.systems.closed_loop import ClosedLoopSystem
@@ -42,10 +44,10 @@ def build_system(k: int = 5, b: int = 6) -> ClosedLoopSystem:
     model = OmegaConf.to_container(OmegaConf.load(ROOT / "conf" / "model" / "laformer_nuscenes.yaml"))
     model = {key: v for key, v in model.items() if key != "defaults" and not str(v).startswith("${")}
     model.update(num_modes=k, future_len=DATA["future"], history_len=DATA["history"])
-    head = {"name": "ret_c", "_target_": "retrospect.heads.ret_c.RetC", "future_len": DATA["future"], "buffer_size": b}
+    head = dataclasses.asdict(RetCConfig())
     torch.manual_seed(0)
-    system = ClosedLoopSystem(model=model, head=head, buffer_size=b, num_modes=k, num_steps=DATA["steps"],
-                              future_len=DATA["future"], optimizer={}, scheduler=None, buffer={},
+    system = ClosedLoopSystem(model=model, head=head, buffer_size=b, num_steps=DATA["steps"],
+                              optimizer={}, scheduler=None, buffer={},
                               metrics={"min_criterion": "ADE", "miss_criterion": "FDE", "miss_threshold": 2.0})  # fmt: skip
     torch.nn.init.normal_(system.head.out.weight, std=0.05)
     return system.eval()

@@ -44,7 +44,6 @@ def command(module: str, *args: str, full_error: bool = False) -> subprocess.Com
         ("head.dim=30", "head.dim=30 must be a multiple of head.num_heads=4"), ("head.dropout=1.0", "head.dropout"),
         ("optimizer.lr=-1", "Invalid learning rate"), ("+optimizer.lrr=0.1", "unexpected keyword argument 'lrr'"),
         ("+scheduler.step_sizee=3", "scheduler (torch.optim.lr_scheduler.StepLR) cannot be built"),
-        ("scheduler=none", "scheduler sets ['gamma', 'step_size'] but names no _target_"),  # sumo_main's keys
     ],
 )  # fmt: skip
 def test_out_of_range_options_are_named_with_their_range(override, named):
@@ -69,9 +68,6 @@ def test_shipped_configs_pass(name):
 def test_every_shipped_option_passes(group):
     for option in options(group):
         extra = ["K=1"] if (group, option) == ("model", "constant_velocity") else []
-        # the experiments set StepLR's step_size and gamma: the other schedulers are taken without an experiment
-        if group == "scheduler" and option != "step":
-            extra.append("~experiment")
         validate_config(compose_train([f"{group}={option}", *extra]))
 
 

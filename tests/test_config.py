@@ -68,12 +68,14 @@ def test_every_model_option_instantiates(model, tmp_path):
 
 @pytest.mark.parametrize("head", options("head"))
 def test_every_head_option_instantiates(head, tmp_path):
+    from retrospect.heads.base import RetrospectionHead, build_head
+
     cfg = resolved(compose_train([f"head={head}", "B=3"]), tmp_path)
-    node = {k: v for k, v in OmegaConf.to_container(cfg.head, resolve=True).items() if k != "name"}
+    node = OmegaConf.to_container(cfg.head, resolve=True)
     if node["_target_"] is None:
         assert head == "none"
     else:
-        assert instantiate(node) is not None
+        assert isinstance(build_head(node, future_len=12, buffer_size=3, num_modes=5), RetrospectionHead)
 
 
 @pytest.mark.parametrize("group", ["trainer", "logger", "callbacks"])
@@ -112,10 +114,16 @@ def test_typos_and_wrong_types_fail_at_composition(override):
         compose_train([override])
 
 
-def test_top_level_b_and_k_flow_into_nodes(tmp_path):
-    cfg = resolved(compose_train(["B=2", "K=6", "head=ret_s", "data=sumo_av"]), tmp_path)
-    assert cfg.head.buffer_size == 2 and cfg.head.future_len == cfg.data.future == 30
-    assert cfg.model.num_modes == 6
+def test_b_k_and_future_have_one_route_each(tmp_path):
+    """B goes to the system, K and T_f to the predictor; the system builds the head with them."""
+    from retrospect.train import build_system
+
+    cfg = resolved(compose_train(["B=2", "K=6", "head=ret_s", "data=sumo_av", "model=gru"]), tmp_path)
+    assert not {"buffer_size", "future_len", "num_modes"} & set(cfg.head)
+    system = build_system(cfg)
+    assert (system.buffer_size, system.num_modes, system.future_len) == (2, 6, cfg.data.future) == (2, 6, 30)
+    assert system.head.out.in_features == 2 * cfg.head.dim and system.head.out.out_features == 30 * 2
+    assert not {"num_modes", "future_len"} & set(system.hparams)
 
 
 def test_second_stage_experiment_demands_the_baseline_checkpoint():

@@ -2,14 +2,23 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 import torch
 
+from retrospect.heads.base import build_head
 from retrospect.heads.buffer import ENTRY_FEATURES, ErrorBuffer, measured_mask
-from retrospect.heads.ret_c import RetC
-from retrospect.heads.ret_s import RetS
+from retrospect.heads.ret_c import RetCConfig
+from retrospect.heads.ret_s import RetSConfig
 
 S, R, K, F, B = 3, 6, 5, 12, 4
+
+
+def both_heads(**options) -> tuple:
+    """Ret-S and Ret-C as the system builds them: from their configs, with the shapes it owns."""
+    return tuple(build_head(dataclasses.asdict(config(**options)), future_len=F, buffer_size=B, num_modes=K)
+                 for config in (RetSConfig, RetCConfig))  # fmt: skip
 
 
 def random_transforms(s: int, r: int) -> torch.Tensor:
@@ -42,7 +51,7 @@ def test_measured_mask_counts_points_in_stride_units():
 def test_unmeasured_ground_truth_never_reaches_a_head(stride):
     g = torch.Generator().manual_seed(1)
     truths, preds = torch.randn(S, R, F, 2, generator=g), torch.randn(S, R, F, 2, generator=g)
-    heads = [RetS(F, B, dim=32), RetC(F, B, dim=32)]
+    heads = both_heads(dim=32)
     for h in heads:  # non-zero output layers so that any leak would show
         torch.nn.init.normal_(h.out.weight)
     loc = torch.randn(S, K, F, 2, generator=g)
@@ -80,7 +89,7 @@ def test_empty_buffer_gives_finite_outputs_and_gradients():
     view = ErrorBuffer.empty_view(S, B, F)
     assert view.features.shape == (S, B, F, len(ENTRY_FEATURES)) and not view.present.any()
     loc = torch.randn(S, K, F, 2, requires_grad=True)
-    for h in (RetS(F, B), RetC(F, B)):
+    for h in both_heads():
         torch.nn.init.normal_(h.out.weight)
         out = h(loc, view)
         assert out.shape == (S, K, F, 2) and torch.isfinite(out).all()
@@ -92,7 +101,7 @@ def test_head_output_shapes_and_zero_init():
     g = torch.Generator().manual_seed(2)
     view = filled_buffer(torch.randn(S, R, F, 2, generator=g), torch.randn(S, R, F, 2, generator=g)).view(R - 1)
     loc = torch.randn(S, K, F, 2, generator=g)
-    rs, rc = RetS(F, B), RetC(F, B)
+    rs, rc = both_heads()
     assert rs(loc, view).shape == rc(loc, view).shape == (S, K, F, 2)
     # zero-initialised output layers: training starts from the baseline's prediction
     assert rs(loc, view).abs().max() == 0 and rc(loc, view).abs().max() == 0

@@ -27,6 +27,7 @@ from retrospect.data.batch import collate_rollouts
 from retrospect.data.rollout import DiscardCounter, RolloutSample, RolloutSpec
 from retrospect.data.scenario import AgentType, Recording
 from retrospect.errors import StreamingConfigError, StreamingInputError
+from retrospect.heads.ret_c import RetCConfig
 from retrospect.streaming.predictor import StreamingPredictor, TargetPolicy, spec_from_data_config, to_world
 from retrospect.streaming.replay import recording_frames, replay
 from retrospect.streaming.state import Frame
@@ -200,10 +201,10 @@ def system_for(data: dict, model: dict, buffer_size: int = 6, num_modes: int = 6
     """A closed-loop system with random weights (the head's output layer too, so its buffer matters)."""
     torch.manual_seed(0)
     f = data["future"]
-    head = {"name": "ret_c", "_target_": "retrospect.heads.ret_c.RetC", "future_len": f, "buffer_size": buffer_size}
+    head = dataclasses.asdict(RetCConfig())
     model = {"num_modes": num_modes, "future_len": f, "history_len": data["history"], **model}
-    system = ClosedLoopSystem(model=model, head=head, buffer_size=buffer_size, num_modes=num_modes,
-                              num_steps=data["steps"], future_len=f, optimizer={}, scheduler=None,
+    system = ClosedLoopSystem(model=model, head=head, buffer_size=buffer_size, num_steps=data["steps"],
+                              optimizer={}, scheduler=None,
                               metrics={"min_criterion": "ADE", "miss_criterion": "FDE", "miss_threshold": 2.0},
                               buffer={}, data_config=data)  # fmt: skip
     torch.nn.init.normal_(system.head.out.weight, std=0.05)

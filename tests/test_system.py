@@ -195,8 +195,8 @@ def test_frozen_predictions_are_cached_per_sample_and_checked(tmp_path):
             return predictor(StepInputs.from_batch(b))
 
     cache = PredictionCache()
-    first = cache.predict(batch, run)
-    again = cache.predict(batch, run)
+    first = cache.predict(batch, lambda: run(batch))
+    again = cache.predict(batch, lambda: run(batch))
     assert len(calls) == 1 and len(cache) == batch.num_scenarios
     for name in ("loc", "scale", "logits"):
         torch.testing.assert_close(getattr(again, name), getattr(first, name), rtol=0, atol=0)
@@ -205,10 +205,10 @@ def test_frozen_predictions_are_cached_per_sample_and_checked(tmp_path):
     flipped = type(batch)(**{**batch.__dict__, "target_future": batch.target_future[order],
                              "source_ids": tuple(reversed(batch.source_ids))})  # fmt: skip
     s, r = batch.num_scenarios, batch.num_steps
-    torch.testing.assert_close(cache.predict(flipped, run).loc.view(s, r, -1)[0], first.loc.view(s, r, -1)[-1])
+    torch.testing.assert_close(cache.predict(flipped, lambda: run(flipped)).loc.view(s, r, -1)[0], first.loc.view(s, r, -1)[-1])
     changed = type(batch)(**{**batch.__dict__, "target_future": batch.target_future + 1.0})
     with pytest.raises(StalePredictionCacheError, match="changed since its prediction was cached"):
-        cache.predict(changed, run)
+        cache.predict(changed, lambda: run(changed))
 
 
 def test_validation_logs_a_prediction_figure_with_the_buffer(tmp_path):

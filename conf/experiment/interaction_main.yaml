@@ -6,6 +6,7 @@ defaults:
   - override /data: interaction
   - override /model: laformer_nuscenes
   - override /head: ret_c
+  - override /scheduler: step_interaction_main
 
 K: 6
 B: 6
@@ -18,6 +19,3 @@ trainer:
   max_epochs: 3
 optimizer:
   lr: 1.0e-3
-scheduler:
-  step_size: 2
-  gamma: 0.3

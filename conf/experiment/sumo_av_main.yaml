@@ -5,6 +5,7 @@ defaults:
   - override /data: sumo_av
   - override /model: laformer_argoverse
   - override /head: ret_c
+  - override /scheduler: step_sumo_av_main
 
 K: 6
 B: 4
@@ -12,6 +13,3 @@ trainer:
   max_epochs: 6
 optimizer:
   lr: 1.0e-3
-scheduler:
-  step_size: 3
-  gamma: 0.3

@@ -5,6 +5,7 @@ defaults:
   - override /data: sumo
   - override /model: gru
   - override /head: ret_c
+  - override /scheduler: step  # StepLR: the learning rate times 0.3 after 4 epochs
 
 K: 5
 B: 6
@@ -12,6 +13,3 @@ trainer:
   max_epochs: 6
 optimizer:
   lr: 1.0e-3
-scheduler:
-  step_size: 4
-  gamma: 0.3

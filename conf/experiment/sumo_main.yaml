@@ -6,6 +6,7 @@ defaults:
   - override /data: sumo
   - override /model: laformer_nuscenes
   - override /head: ret_c
+  - override /scheduler: step_sumo_main
 
 K: 5
 B: 6
@@ -15,6 +16,3 @@ trainer:
   max_epochs: 4
 optimizer:
   lr: 1.0e-3
-scheduler:
-  step_size: 3
-  gamma: 0.3

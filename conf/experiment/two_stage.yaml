@@ -2,6 +2,9 @@
 # The recipe shared by the *_retro experiments (stage 2 of two): the baseline's predictor stays fixed
 # (system.predictor_checkpoint=<baseline run>/checkpoints/last.ckpt) and only the retrospection head trains, on all
 # training rollouts; the frozen predictor's outputs are cached per sample after the first epoch.
+defaults:
+  - override /scheduler: step_two_stage
+
 head:
   dim: 128
   num_layers: 2
@@ -12,6 +15,3 @@ trainer:
   max_epochs: 20
 optimizer:
   lr: 1.0e-3
-scheduler:
-  step_size: 14
-  gamma: 0.3

@@ -1,6 +1,5 @@
-# Closed-loop baseline: no retrospection (equals open-loop training on rollout-structured data).
+# Closed-loop baseline: no retrospection (equals open-loop training on rollout-structured data). Schema:
+# retrospect.heads.none.NoHeadConfig (no head is built; the attention heads' options are taken and left unused).
 defaults:
-  - /schema/head@_here_
+  - /schema/head/none@_here_
   - _self_
-name: none
-_target_: null

@@ -30,7 +30,7 @@ from retrospect.config.validation import raise_problems, range_problems, validat
 from retrospect.errors import CheckpointError, RetrospectError
 from retrospect.systems.closed_loop import ClosedLoopSystem
 from retrospect.train import CONFIG_DIR, build_datamodule, build_trainer, result_record
-from retrospect.utils.checkpoints import allow_config_types, checkpoint_epochs
+from retrospect.utils.checkpoints import checkpoint_epochs
 from retrospect.utils.run_info import write_metrics_json, write_per_scenario
 
 log = logging.getLogger("retrospect.eval")
@@ -39,7 +39,6 @@ register_configs()
 
 def checkpoint_hparams(path: str) -> dict:
     """The hyperparameters of a training checkpoint; {} when it cannot be read (``run`` then says why)."""
-    allow_config_types()
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=True, mmap=True)  # mmap: the weights stay on disk
     except Exception:  # noqa: BLE001 - only a hint for composition; load_system reports a bad file by name
@@ -115,8 +114,8 @@ def system_without_checkpoint(cfg: DictConfig) -> ClosedLoopSystem:
         raise CheckpointError("ckpt_path is not set: pass ckpt_path=<run dir>/checkpoints/last.ckpt, or model=<name> "
                               "for a predictor with nothing to train (e.g. model=constant_velocity K=1)")  # fmt: skip
     c = lambda node: OmegaConf.to_container(node, resolve=True, enum_to_str=True)  # noqa: E731
-    system = ClosedLoopSystem(model=c(cfg.model), head=None, buffer_size=0, num_modes=cfg.K, num_steps=cfg.data.steps,
-                              future_len=cfg.data.future, optimizer={}, scheduler=None,
+    system = ClosedLoopSystem(model=c(cfg.model), head=None, buffer_size=0, num_steps=cfg.data.steps,
+                              optimizer={}, scheduler=None,
                               metrics=dataclasses.asdict(MetricsConfig()), buffer={}, data_name=cfg.data.name,
                               data_config=c(cfg.data))  # fmt: skip
     trainable = sum(p.numel() for p in system.parameters() if p.requires_grad)
@@ -131,7 +130,7 @@ def system_without_checkpoint(cfg: DictConfig) -> ClosedLoopSystem:
 def check_data_fits(system: ClosedLoopSystem, data_cfg: DictConfig) -> None:
     """The data's timing must be the one the checkpoint's predictor and metrics were built for."""
     hp = system.hparams
-    built = {"history": (hp.model or {}).get("history_len"), "future": hp.future_len, "steps": hp.num_steps}
+    built = {"history": (hp.model or {}).get("history_len"), "future": system.future_len, "steps": hp.num_steps}
     wrong = [f"data.{k}={data_cfg[k]} (the checkpoint's: {v})" for k, v in built.items() if v is not None and data_cfg[k] != v]
     if wrong:
         raise CheckpointError(f"the data does not fit the checkpoint: {', '.join(wrong)}; evaluate with the "

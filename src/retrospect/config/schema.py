@@ -44,20 +44,6 @@ class DataConfig(RolloutSpec):
 
 
 @dataclass
-class HeadConfig:
-    """A retrospection head; ``_target_: null`` is the baseline without retrospection."""
-
-    name: str = MISSING
-    _target_: Optional[str] = None
-    future_len: int = "${data.future}"  # type: ignore[assignment]
-    buffer_size: int = "${B}"  # type: ignore[assignment]
-    dim: int = ranged(64, ge=1)  # a multiple of num_heads
-    num_heads: int = ranged(4, ge=1)
-    num_layers: int = ranged(1, ge=1)
-    dropout: float = ranged(0.0, ge=0, lt=1)
-
-
-@dataclass
 class MetricsConfig:
     """Metric conventions (they differ between the paper, the nuScenes devkit and the Argoverse evaluator)."""
 
@@ -217,8 +203,9 @@ def register_configs() -> None:
     cs.store(group="schema", name="submit_root", node=importlib.import_module("retrospect.submission.config").SubmitRootConfig)
     cs.store(group="schema", name="tables", node=TablesConfig)
     cs.store(group="schema", name="data", node=DataConfig)
-    cs.store(group="schema", name="head", node=HeadConfig)
-    for group, table in (("schema/source", SOURCE_SCHEMAS), ("schema/model", MODEL_SCHEMAS)):
+    # each head module of retrospect.heads declares its own schema (heads/__init__.py finds them)
+    head_schemas = importlib.import_module("retrospect.heads").head_modules()
+    for group, table in (("schema/source", SOURCE_SCHEMAS), ("schema/model", MODEL_SCHEMAS), ("schema/head", head_schemas)):
         for name, module in table.items():
             mod = importlib.import_module(module)
             cs.store(group=group, name=name, node=mod.CONFIG)

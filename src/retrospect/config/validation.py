@@ -69,7 +69,8 @@ def trainer_problems(trainer: DictConfig) -> list[str]:
 
 
 def head_problems(head: DictConfig) -> list[str]:
-    if not head.get("_target_") or head.dim % head.num_heads == 0:
+    """The attention heads' rule across two options (heads without these options have nothing to check)."""
+    if not head.get("_target_") or "num_heads" not in head or head.dim % head.num_heads == 0:
         return []
     return [f"head.dim={head.dim} must be a multiple of head.num_heads={head.num_heads} (attention splits it evenly)"]
 

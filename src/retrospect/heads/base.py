@@ -1,13 +1,48 @@
-"""Shared pieces of the retrospection heads: the error-token encoder and sinusoidal positional encodings."""
+"""Shared pieces of the retrospection heads: the head interface, how a head is built from its config, the options
+of the attention heads, the error-token encoder and sinusoidal positional encodings."""
 
 from __future__ import annotations
 
+import inspect
 import math
+from dataclasses import dataclass
 
 import torch
+from hydra.utils import instantiate
+from omegaconf import MISSING
 from torch import nn
 
+from retrospect.config.bounds import ranged
 from retrospect.heads.buffer import ENTRY_FEATURES, BufferView
+
+#: The shapes a head takes from the system, which owns them (``ClosedLoopSystem``: T_f and K from its predictor, B
+#: its own); a head's constructor names those it needs.
+SYSTEM_SHAPES = ("future_len", "buffer_size", "num_modes")
+
+
+@dataclass
+class AttentionHeadConfig:
+    """The options of the attention heads (Ret-S, Ret-C); each one's ``CONFIG`` adds its ``_target_`` and ``name``.
+    A partial: the system completes it with the shapes it owns (``build_head``)."""
+
+    _target_: str = MISSING
+    _partial_: bool = True
+    name: str = MISSING  # the head's name in run directories, metrics.json and the tables
+    dim: int = ranged(64, ge=1)  # a multiple of num_heads
+    num_heads: int = ranged(4, ge=1)
+    num_layers: int = ranged(1, ge=1)
+    dropout: float = ranged(0.0, ge=0, lt=1)
+
+
+def build_head(config: dict, **shapes: int) -> "RetrospectionHead":
+    """The head of ``config`` (a ``conf/head/`` node, or a checkpoint's ``hparams.head``) with those of the system's
+    ``shapes`` (``SYSTEM_SHAPES``) its constructor names. Checkpoints written before the system owned the shapes
+    hold ``future_len`` and ``buffer_size`` in the head's config too, equal to the system's by construction: the
+    system's win."""
+    args = {k: v for k, v in config.items() if k != "name" and k not in SYSTEM_SHAPES}
+    factory = instantiate(args, _partial_=True)
+    wanted = inspect.signature(factory).parameters
+    return factory(**{k: v for k, v in shapes.items() if k in wanted})
 
 
 def sinusoidal_encoding(positions: torch.Tensor, dim: int) -> torch.Tensor:
@@ -37,15 +72,15 @@ class ErrorTokenizer(nn.Module):
 
     def forward(self, view: BufferView) -> torch.Tensor:
         """-> (S, B, D) tokens, slot j-1 = step r-j, with positional encoding of the age j."""
-        s, b = view.present.shape
         tokens = self.mlp((view.features * self.feature_scale).flatten(2))
-        tokens = torch.where(view.present[..., None], tokens, self.empty.expand(s, b, -1))
-        age = torch.arange(1, b + 1, device=tokens.device)
+        tokens = torch.where(view.present[..., None], tokens, self.empty.expand(*view.present.shape, -1))
+        age = torch.arange(1, view.num_slots + 1, device=tokens.device)
         return tokens + sinusoidal_encoding(age, self.dim)
 
 
 class RetrospectionHead(nn.Module):
-    """``forward(loc (S, K, F, 2), view) -> offsets (S, K, F, 2)`` added to the prediction."""
+    """``forward(loc (S, K, F, 2), view) -> offsets (S, K, F, 2)`` added to the prediction. The constructor takes
+    the head's options (its ``CONFIG``) and, by name, those of ``SYSTEM_SHAPES`` it needs."""
 
     def forward(self, loc: torch.Tensor, view: BufferView) -> torch.Tensor:  # pragma: no cover - interface
         raise NotImplementedError

@@ -29,6 +29,11 @@ class BufferView:
     features: torch.Tensor
     present: torch.Tensor
 
+    @property
+    def num_slots(self) -> int:
+        """B: the buffer steps the view holds (the system's buffer length)."""
+        return self.present.shape[1]
+
     def feature(self, name: str) -> torch.Tensor:
         """(S, B, F) one of ``ENTRY_FEATURES`` by name."""
         return self.features[..., ENTRY_FEATURES.index(name)]

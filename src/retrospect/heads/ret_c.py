@@ -8,11 +8,26 @@ only apply a per-mode function of that mode's own trajectory (a refinement), nev
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import ClassVar
+
 import torch
 from torch import nn
 
-from retrospect.heads.base import ErrorTokenizer, RetrospectionHead, sinusoidal_encoding
+from retrospect.heads.base import AttentionHeadConfig, ErrorTokenizer, RetrospectionHead, sinusoidal_encoding
 from retrospect.heads.buffer import BufferView
+
+
+@dataclass
+class RetCConfig(AttentionHeadConfig):
+    """Schema of ``conf/head/ret_c.yaml`` (stored as ``schema/head/ret_c``)."""
+
+    LABEL: ClassVar[str] = "Ret-C"
+    _target_: str = "retrospect.heads.ret_c.RetC"
+    name: str = "ret_c"
+
+
+CONFIG = RetCConfig
 
 
 class CrossAttentionBlock(nn.Module):
@@ -31,8 +46,7 @@ class CrossAttentionBlock(nn.Module):
 
 
 class RetC(RetrospectionHead):
-    def __init__(self, future_len: int, buffer_size: int, dim: int = 64, num_heads: int = 4, num_layers: int = 1,
-                 dropout: float = 0.0):  # fmt: skip
+    def __init__(self, future_len: int, dim: int, num_heads: int, num_layers: int, dropout: float):
         super().__init__()
         self.tokenizer = ErrorTokenizer(future_len, dim)
         self.query = nn.Sequential(nn.Linear(future_len * 2, dim), nn.ReLU(), nn.Linear(dim, dim), nn.LayerNorm(dim))

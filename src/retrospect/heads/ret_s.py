@@ -2,16 +2,30 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import ClassVar
+
 import torch
 from torch import nn
 
-from retrospect.heads.base import ErrorTokenizer, RetrospectionHead
+from retrospect.heads.base import AttentionHeadConfig, ErrorTokenizer, RetrospectionHead
 from retrospect.heads.buffer import BufferView
 
 
+@dataclass
+class RetSConfig(AttentionHeadConfig):
+    """Schema of ``conf/head/ret_s.yaml`` (stored as ``schema/head/ret_s``)."""
+
+    LABEL: ClassVar[str] = "Ret-S"
+    _target_: str = "retrospect.heads.ret_s.RetS"
+    name: str = "ret_s"
+
+
+CONFIG = RetSConfig
+
+
 class RetS(RetrospectionHead):
-    def __init__(self, future_len: int, buffer_size: int, dim: int = 64, num_heads: int = 4, num_layers: int = 1,
-                 dropout: float = 0.0):  # fmt: skip
+    def __init__(self, future_len: int, buffer_size: int, dim: int, num_heads: int, num_layers: int, dropout: float):
         super().__init__()
         self.tokenizer = ErrorTokenizer(future_len, dim)
         layer = nn.TransformerEncoderLayer(dim, num_heads, 2 * dim, dropout, batch_first=True, norm_first=True)

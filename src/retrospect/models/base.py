@@ -9,6 +9,7 @@ import torch
 from torch import nn
 
 from retrospect.data.batch import RolloutBatch
+from retrospect.losses.laplace import mixture_scores
 
 if TYPE_CHECKING:
     from retrospect.models.memory import MemoryView
@@ -87,7 +88,9 @@ class Prediction:
 
 class Predictor(nn.Module):
     """Base class: ``forward(inputs) -> Prediction`` never reads ``inputs.target_future``;
-    ``loss(prediction, inputs) -> dict`` of named scalar losses, including ``"total"``."""
+    ``loss(prediction, inputs) -> dict`` of named scalar losses, including ``"total"``;
+    ``output_loss(loc, prediction, inputs)`` scores a corrected output (a head's) as the predictor's own.
+    ``num_modes`` (K) and ``future_len`` (T_f) are read by the system, which builds its head and metrics from them."""
 
     num_modes: int
     future_len: int
@@ -97,3 +100,12 @@ class Predictor(nn.Module):
 
     def loss(self, prediction: Prediction, inputs: StepInputs) -> dict[str, torch.Tensor]:  # pragma: no cover
         raise NotImplementedError
+
+    def output_loss(self, loc: torch.Tensor, prediction: Prediction, inputs: StepInputs) -> dict[str, torch.Tensor]:
+        """The loss of ``loc`` (N, K, F, 2), the prediction corrected by a head, scored as this predictor's own
+        output: named scalars incl. ``"total"``. The default, for Laplace mixtures: the best mode's Laplace NLL under
+        ``prediction.scale`` (``reg``) + soft mode targets over ``prediction.logits`` (``cls``). A predictor whose
+        output is not a Laplace mixture overrides it. ``prediction`` comes detached where the head's loss must not
+        train the predictor."""
+        parts = mixture_scores(loc, prediction.scale, prediction.logits, inputs.target_future, inputs.target_future_valid)
+        return {"reg": parts["reg"], "cls": parts["cls"], "total": parts["reg"] + parts["cls"]}

@@ -8,6 +8,7 @@ to the cost of open-loop training on the same data.
 from __future__ import annotations
 
 import logging
+from dataclasses import replace
 from math import ceil, inf
 from typing import Any, Optional
 
@@ -18,8 +19,8 @@ from hydra.utils import instantiate
 
 from retrospect.data.batch import RolloutBatch
 from retrospect.errors import NothingToTrainError
+from retrospect.heads.base import build_head
 from retrospect.heads.buffer import BufferView, ErrorBuffer
-from retrospect.losses.laplace import mixture_scores
 from retrospect.metrics.displacement import RolloutDisplacementMetrics, displacement_errors
 from retrospect.models.base import Prediction, Predictor, StepInputs
 from retrospect.systems.prediction_cache import PredictionCache
@@ -35,11 +36,20 @@ def metric_key(stage: str, name: str, step: Optional[int] = None) -> str:
     return f"{stage}/{name}" if step is None else f"{stage}/{name}/step{step}"
 
 
+def detached(pred: Prediction) -> Prediction:
+    """``pred`` cut from the graph (its aux tensors too)."""
+    aux = {k: v.detach() if isinstance(v, torch.Tensor) else v for k, v in pred.aux.items()}
+    return replace(pred, loc=pred.loc.detach(), scale=pred.scale.detach(), logits=pred.logits.detach(), aux=aux)
+
+
 class ClosedLoopSystem(L.LightningModule):
     """Closed-loop training of ``model`` with a retrospection ``head`` (None = the closed-loop baseline).
 
     All arguments are plain data (dicts from the Hydra config), saved as hyperparameters, so
-    ``ClosedLoopSystem.load_from_checkpoint(path)`` rebuilds the module with no extra arguments.
+    ``ClosedLoopSystem.load_from_checkpoint(path)`` rebuilds the module with no extra arguments. The system owns
+    the shapes: the buffer length B (``buffer_size``) is its own, K and T_f are its predictor's (``num_modes``,
+    ``future_len``), and it builds the head (a partial) with them. Checkpoints written before held ``num_modes`` and
+    ``future_len`` arguments too (equal to the predictor's); Lightning drops arguments ``__init__`` does not take.
     """
 
     def __init__(
@@ -47,9 +57,7 @@ class ClosedLoopSystem(L.LightningModule):
         model: dict,
         head: Optional[dict],
         buffer_size: int,
-        num_modes: int,
         num_steps: int,
-        future_len: int,
         optimizer: dict,
         scheduler: Optional[dict],
         metrics: dict,
@@ -65,9 +73,9 @@ class ClosedLoopSystem(L.LightningModule):
         super().__init__()
         self.save_hyperparameters()
         self.predictor: Predictor = instantiate(model)
-        head_args = {k: v for k, v in (head or {}).items() if k != "name"}
-        self.head = instantiate(head_args) if head_args.get("_target_") else None
-        self.buffer_size, self.num_modes, self.future_len = buffer_size, num_modes, future_len
+        self.buffer_size = buffer_size
+        self.head = (build_head(head, future_len=self.future_len, buffer_size=buffer_size, num_modes=self.num_modes)
+                     if head and head.get("_target_") else None)  # fmt: skip
         # False: the head's loss stops at the prediction, so the predictor trains exactly as in the baseline
         self.head_trains_predictor = head_trains_predictor
         # two-stage recipe: a trained baseline's predictor (predictor_checkpoint), kept fixed, under a head that
@@ -87,8 +95,8 @@ class ClosedLoopSystem(L.LightningModule):
         if self.store_prediction not in ("most_likely", "best"):
             raise ValueError(f"buffer.store must be 'most_likely' or 'best', got {self.store_prediction!r}")
         self.metric_conventions = dict(metrics)
-        self.val_metrics = RolloutDisplacementMetrics(num_steps=num_steps, k=num_modes, **metrics)
-        self.test_metrics = RolloutDisplacementMetrics(num_steps=num_steps, k=num_modes, **metrics)
+        self.val_metrics = RolloutDisplacementMetrics(num_steps=num_steps, k=self.num_modes, **metrics)
+        self.test_metrics = RolloutDisplacementMetrics(num_steps=num_steps, k=self.num_modes, **metrics)
         self.results: dict[str, dict[str, list[float]]] = {}
         # per evaluated scenario: its source id and minADE at every step, for paired bootstrap intervals
         self.per_scenario: dict[str, dict[str, list]] = {}
@@ -98,6 +106,16 @@ class ClosedLoopSystem(L.LightningModule):
         # diagnostic (eval.blank_buffer): the head sees an empty buffer at every step, so what remains of its gain
         # over the baseline is refinement of the current prediction, not retrospection
         self.blank_buffer = False
+
+    @property
+    def num_modes(self) -> int:
+        """K, the predictor's."""
+        return self.predictor.num_modes
+
+    @property
+    def future_len(self) -> int:
+        """T_f, the predictor's."""
+        return self.predictor.future_len
 
     @property
     def head_name(self) -> str:
@@ -151,14 +169,16 @@ class ClosedLoopSystem(L.LightningModule):
         return self
 
     # ---- the rollout -------------------------------------------------------------------------------------------
-    def rollout(self, batch: RolloutBatch) -> tuple[Prediction, torch.Tensor, list[BufferView]]:
-        """-> (raw prediction over S*R samples, final loc (S, R, K, F, 2), the buffer views the head saw)."""
+    def rollout(self, batch: RolloutBatch, inputs: Optional[StepInputs] = None
+                ) -> tuple[Prediction, torch.Tensor, list[BufferView]]:  # fmt: skip
+        """-> (raw prediction over S*R samples, final loc (S, R, K, F, 2), the buffer views the head saw);
+        ``inputs``: the batch's ``StepInputs`` where the caller has them already (``losses``)."""
         s, r = batch.num_scenarios, batch.num_steps
-        inputs = StepInputs.from_batch(batch)
+        inputs = StepInputs.from_batch(batch) if inputs is None else inputs
         if self.freeze_predictor:
             with torch.no_grad():
                 if self.training:  # training samples only: evaluation may perturb the inputs (agent dropout)
-                    pred = self.prediction_cache.predict(batch, lambda b: self.predictor(inputs))
+                    pred = self.prediction_cache.predict(batch, lambda: self.predictor(inputs))
                 else:
                     pred = self.predictor(inputs)
         else:
@@ -196,23 +216,22 @@ class ClosedLoopSystem(L.LightningModule):
 
     def losses(self, batch: RolloutBatch) -> tuple[dict[str, torch.Tensor], Prediction, torch.Tensor, list[BufferView]]:
         """-> (named losses incl. "total", raw prediction, final loc (S, R, K, F, 2), the buffer views per step)."""
-        pred, final, views = self.rollout(batch)
         inputs = StepInputs.from_batch(batch)
+        pred, final, views = self.rollout(batch, inputs)
         if self.freeze_predictor:  # nothing of the predictor trains: its loss would only cost time
             losses, total = {}, torch.zeros((), device=final.device)
         else:
             losses = {f"model/{k}": v for k, v in self.predictor.loss(pred, inputs).items()}
             total = losses["model/total"]
         if self.head is not None:
-            # the corrected output is scored like the predictor's own: best-mode Laplace NLL + soft mode targets
-            s, r, k, f, _ = final.shape
-            valid = inputs.target_future_valid
-            scale, logits = pred.scale, pred.logits
-            if not self.head_trains_predictor or self.freeze_predictor:
-                scale, logits = scale.detach(), logits.detach()
-            parts = mixture_scores(final.reshape(s * r, k, f, 2), scale, logits, inputs.target_future, valid)
-            losses["head/reg"], losses["head/cls"] = parts["reg"], parts["cls"]
-            total = total + self.hparams.head_loss_weight * (losses["head/reg"] + losses["head/cls"])
+            # the corrected output is scored as the predictor scores its own (Predictor.output_loss)
+            scored = pred
+            if not self.head_trains_predictor or self.freeze_predictor:  # the head's loss stops at the head
+                scored = detached(pred)
+            parts = self.predictor.output_loss(final.flatten(0, 1), scored, inputs)
+            head_total = parts.pop("total")
+            losses.update({f"head/{k}": v for k, v in parts.items()})
+            total = total + self.hparams.head_loss_weight * head_total
         losses["total"] = total
         return losses, pred, final, views
 

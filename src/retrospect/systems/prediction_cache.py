@@ -57,11 +57,12 @@ class PredictionCache:
         for i, sid in enumerate(batch.source_ids):
             self.entries[sid] = (loc[i].cpu(), scale[i].cpu(), logits[i].cpu(), batch.target_future[i].cpu())
 
-    def predict(self, batch: RolloutBatch, predictor: Callable[[RolloutBatch], Prediction]) -> Prediction:
+    def predict(self, batch: RolloutBatch, compute: Callable[[], Prediction]) -> Prediction:
+        """The batch's cached prediction, or ``compute()``'s (then cached)."""
         cached = self.lookup(batch)
         if cached is not None:
             return cached
-        pred = predictor(batch)
+        pred = compute()
         if batch.source_ids:
             self.store(batch, pred)
         return pred
@@ -82,6 +83,6 @@ class PredictionCache:
                 if hasattr(sampler, "set_epoch"):
                     sampler.set_epoch(epoch)
                 for batch in islice(replay, batches_per_epoch):
-                    self.predict(batch, predictor)
+                    self.predict(batch, lambda: predictor(batch))  # noqa: B023 - called at once
         if epoch_before is not None:
             sampler.set_epoch(epoch_before)

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from retrospect import heads
 from retrospect.tables import figures
 from retrospect.tables.stats import bootstrap_interval, mean_std, paired_differences
 
@@ -22,7 +23,8 @@ HEAD_ORDER = {"none": 0, "ret_s": 1, "ret_c": 2}
 
 
 def head_label(head: str) -> str:
-    return {"none": "baseline (no retrospection)", "ret_s": "Ret-S", "ret_c": "Ret-C"}.get(head, head)
+    """A head's row label: its ``CONFIG.LABEL`` (retrospect.heads), else its name."""
+    return "baseline (no retrospection)" if head == "none" else heads.head_label(head)
 
 
 def run_label(head: str, memory: int) -> str:

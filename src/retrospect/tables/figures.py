@@ -13,8 +13,14 @@ import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from retrospect.heads import head_label
+
 HEAD_ORDER = {"none": 0, "ret_s": 1, "ret_c": 2}
-LABEL = {"none": "baseline", "ret_s": "Ret-S", "ret_c": "Ret-C"}
+
+
+def label(head: str) -> str:
+    """A head's legend entry: its ``CONFIG.LABEL`` (retrospect.heads), else its name."""
+    return "baseline" if head == "none" else head_label(head)
 
 
 def _figure(ncols: int = 1) -> tuple[Figure, list]:
@@ -51,7 +57,7 @@ def plot_steps(recs: list[dict], physics: list[dict], path: Path, title: str) ->
         by[(r["head"], r["B"], r.get("model"), r.get("memory", 0))].append(r)
     for (head, _b, model, memory), runs in sorted(by.items(), key=lambda kv: (HEAD_ORDER.get(kv[0][0], 9), kv[0][3])):
         steps = _mean(runs)
-        name = LABEL.get(head, head) + (f" + memory {memory}" if memory else "")
+        name = label(head) + (f" + memory {memory}" if memory else "")
         ax.plot(range(1, len(steps) + 1), steps, marker="o", label=f"{name} ({model}, n={len(runs)})")
     for r in physics:
         ax.plot(range(1, len(r["minADE"]) + 1), r["minADE"], ls="--", color="0.5", label=physics_label(r))
@@ -95,11 +101,11 @@ def plot_budget(recs: list[dict], physics: list[dict], path: Path, title: str) -
     heads = sorted({h for row in rows.values() for h in row}, key=lambda h: HEAD_ORDER.get(h, 9))
     for h in heads:
         pts = [(e, row[h]) for e, row in rows.items() if h in row]
-        left.plot(*zip(*pts), marker="o", label=LABEL.get(h, h))
+        left.plot(*zip(*pts), marker="o", label=label(h))
         if h != "none":
             gain = [(row["none"], 100 * (1 - row[h] / row["none"])) for row in rows.values() if h in row and "none" in row]
             if gain:
-                right.plot(*zip(*gain), marker="o", label=LABEL.get(h, h))
+                right.plot(*zip(*gain), marker="o", label=label(h))
     for r in physics:
         left.axhline(r["minADE"][-1], ls="--", color="0.5", label=physics_label(r))
     left.set_xscale("log", base=2)
@@ -120,7 +126,7 @@ def plot_buffer(recs: list[dict], baselines: list[dict], path: Path, title: str)
             if r["head"] == h:
                 by_b[r["B"]].append(r["minADE"][-1])
         bs = sorted(by_b)
-        ax.plot(bs, [sum(by_b[b]) / len(by_b[b]) for b in bs], marker="o", label=LABEL.get(h, h))
+        ax.plot(bs, [sum(by_b[b]) / len(by_b[b]) for b in bs], marker="o", label=label(h))
     if baselines:
         ax.axhline(sum(r["minADE"][-1] for r in baselines) / len(baselines), color="k", ls=":", label="baseline")
     ax.set_xlabel("buffer length B")

@@ -8,14 +8,7 @@ from pathlib import Path
 
 import torch
 
-from retrospect.data.sources.common import BadInputPolicy
 from retrospect.errors import RetrospectError
-
-
-def allow_config_types() -> None:
-    """Allow the config enums that checkpoints written before hyperparameters were stored as plain strings may hold
-    (``BadInputPolicy`` of the real-data sources); new checkpoints hold only builtins."""
-    torch.serialization.add_safe_globals([BadInputPolicy])
 
 
 class PredictorCheckpointError(RetrospectError):
@@ -34,7 +27,6 @@ def load_predictor_weights(predictor: torch.nn.Module, path: str | Path, model_c
             f"system.predictor_checkpoint={path} does not exist; train the baseline first "
             "(e.g. `python -m retrospect.train experiment=sumo_main head=none`) and pass its checkpoints/last.ckpt"
         )
-    allow_config_types()
     ckpt = torch.load(path, map_location="cpu", weights_only=True)
     stored = (ckpt.get("hyper_parameters") or {}).get("model")
     if stored is not None:
@@ -68,7 +60,6 @@ def with_defaults(model_config: dict) -> dict:
 
 def checkpoint_epochs(path: str | Path) -> int | None:
     """Epochs the predictor in a checkpoint has trained: its own record, else the epochs of the run that wrote it."""
-    allow_config_types()
     ckpt = torch.load(Path(path), map_location="cpu", weights_only=True)
     stored = ckpt.get("predictor_epochs")
     return int(stored) if stored is not None else int(ckpt["epoch"]) + 1
