@@ -12,10 +12,11 @@ import logging
 import multiprocessing
 import tempfile
 import time
+import typing
 from collections import Counter
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
-from typing import Any, Iterator, List, Optional
+from typing import Any, Iterator, List, Optional, TypeVar
 
 import numpy as np
 from omegaconf import MISSING
@@ -45,6 +46,7 @@ from retrospect.data.sources.sumo.simulate import (
 from retrospect.errors import DataSourceError, NoScenariosError
 
 log = logging.getLogger(__name__)
+S = TypeVar("S")
 
 
 class SumoConfigError(DataSourceError, ValueError):
@@ -73,10 +75,6 @@ RANGES: dict[str, tuple] = dict(
     vehicle_length=(3.8, 5.4),  # m
     vehicle_width=(1.65, 2.0),  # m
 )
-
-
-#: The driver traits drawn per type from a (lo, hi) range (``DriverSettings`` besides its count and models).
-DRIVER_RANGES = tuple(f.name for f in fields(DriverSettings) if f.name not in ("num_driver_types", "car_follow_models"))
 
 
 def _range(name: str):
@@ -247,6 +245,23 @@ def _pool_context():
     return multiprocessing.get_context("fork" if "fork" in methods else "spawn")
 
 
+def settings_from(group: type[S], cfg: SumoSourceConfig) -> S:
+    """A settings group (the part of the config one stage of the pipeline reads) with its fields taken from ``cfg``
+    by name, in the group's types: lists as tuples, ``(lo, hi)`` pairs checked to be pairs."""
+    hints = typing.get_type_hints(group)
+    values = {}
+    for f in fields(group):
+        value, hint = getattr(cfg, f.name), hints[f.name]
+        args = typing.get_args(hint)
+        if args and args[-1] is Ellipsis:  # tuple[str, ...]
+            values[f.name] = tuple(args[0](v) for v in value)
+        elif args:  # a (lo, hi) pair
+            values[f.name] = _pairs(value, f.name, args[0])
+        else:
+            values[f.name] = hint(value)
+    return group(**values)
+
+
 def _pairs(values, name: str, cast=float) -> tuple:
     values = tuple(cast(v) for v in values)
     if len(values) != 2:
@@ -264,37 +279,17 @@ class SumoSource:
         """From a ``SumoSourceConfig`` or, as Hydra instantiates ``data.source``, from its fields as keywords."""
         cfg = self.config = options_config(SumoSourceConfig, config, options, "data.source.")
         try:
-            self.network = NetworkSettings(
-                layouts=tuple(str(v) for v in cfg.layouts),
-                junction_types=tuple(str(v) for v in cfg.junction_types),
-                lane_numbers=_pairs(cfg.lane_numbers, "lane_numbers", int),
-                edge_length=_pairs(cfg.edge_length, "edge_length"),
-                speed_limit=_pairs(cfg.speed_limit, "speed_limit"),
-                network_size=_pairs(cfg.network_size, "network_size", int),
-                random_lane_fraction=float(cfg.random_lane_fraction),
-            )
+            self.network = settings_from(NetworkSettings, cfg)
             self.network.check()
-            self.demand = DemandSettings(
-                insertion_density=_pairs(cfg.insertion_density, "insertion_density"),
-                fringe_factor=float(cfg.fringe_factor),
-                min_trip_distance=float(cfg.min_trip_distance),
-            )
+            self.demand = settings_from(DemandSettings, cfg)
             self.demand.check()
-            self.drivers = DriverSettings(
-                num_driver_types=int(cfg.num_driver_types),
-                car_follow_models=tuple(str(v) for v in cfg.car_follow_models),
-                **{name: _pairs(getattr(cfg, name), name) for name in DRIVER_RANGES},
-            )
+            self.drivers = settings_from(DriverSettings, cfg)
             self.drivers.check()
         except SumoConfigError:
             raise
         except ValueError as e:
             raise SumoConfigError(f"data.source.{e}") from e
-        self.simulation = SimulationSettings(
-            step_length=float(cfg.step_length),
-            lanechange_duration=float(cfg.lanechange_duration),
-            time_to_teleport=float(cfg.time_to_teleport),
-        )
+        self.simulation = settings_from(SimulationSettings, cfg)
         self.dt = float(cfg.dt)
         ratio = self.dt / self.simulation.step_length
         if not (self.dt > 0 and self.simulation.step_length > 0 and abs(ratio - round(ratio)) < 1e-6):
