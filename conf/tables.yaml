@@ -146,18 +146,18 @@ sweeps:
   # ---- alone and under Ret-C; memory trains with the predictor, so all four train in one stage, same recipe     ----
   memory:
     train: ["experiment=sumo_converge", "head=none,ret_c", "model.memory=0,6"]
-    title: "Latent memory on SUMO: none, memory only, Ret-C, Ret-C + memory, each trained in one stage from scratch (experiment=sumo_converge)"
+    title: "SUMO, one stage: baseline, memory, Ret-C, Ret-C + memory (model.memory=6)"
   blank_memory:
     eval: ["eval.blank_buffer=true"]
     of: memory
-    title: "Diagnostic: the memory sweep's checkpoints with the error buffer hidden at every step (the memory stays)"
+    title: "Diagnostic: the SUMO memory sweep with the error buffer hidden (memory stays)"
   memory_interaction:
     train: ["experiment=interaction_converge", "head=none,ret_c", "model.memory=0,6"]
-    title: "Latent memory on INTERACTION: none, memory only, Ret-C, Ret-C + memory, each trained in one stage from scratch (experiment=interaction_converge)"
+    title: "INTERACTION, one stage: baseline, memory, Ret-C, Ret-C + memory (model.memory=6)"
   blank_memory_interaction:
     eval: ["eval.blank_buffer=true"]
     of: memory_interaction
-    title: "Diagnostic: the INTERACTION memory sweep's checkpoints with the error buffer hidden at every step"
+    title: "Diagnostic: the INTERACTION memory sweep with the error buffer hidden"
 hydra:
   run:
     dir: ${out_dir}/.hydra_tables/${now:%Y-%m-%d_%H-%M-%S}

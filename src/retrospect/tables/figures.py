@@ -57,7 +57,7 @@ def plot_steps(recs: list[dict], physics: list[dict], path: Path, title: str) ->
         by[(r["head"], r["B"], r.get("model"), r.get("memory", 0))].append(r)
     for (head, _b, model, memory), runs in sorted(by.items(), key=lambda kv: (HEAD_ORDER.get(kv[0][0], 9), kv[0][3])):
         steps = _mean(runs)
-        name = label(head) + (f" + memory {memory}" if memory else "")
+        name = label(head) + (f" + memory (M={memory})" if memory else "")
         ax.plot(range(1, len(steps) + 1), steps, marker="o", label=f"{name} ({model}, n={len(runs)})")
     for r in physics:
         ax.plot(range(1, len(r["minADE"]) + 1), r["minADE"], ls="--", color="0.5", label=physics_label(r))
