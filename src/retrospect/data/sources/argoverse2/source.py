@@ -36,7 +36,8 @@ class Argoverse2SourceConfig(SourceConfig):
     format: str = "forecasting"  # forecasting | sensor
     dt: float = 0.1  # profile step (interpolate ${..dt}); a whole multiple of 0.1 s
     phase: int = 0  # first 10 Hz step kept when dt > 0.1
-    # split -> folder under root ("." = root). MISSING in the schema: a dict default would be merged with the YAML's
+    # split -> folder under root ("." = root). MISSING in the schema (a dict default would be merged with the YAML's);
+    # a config built in code without it gets DEFAULT_SPLIT_DIRS
     split_dirs: dict[str, str] = MISSING
     split_lists: dict[str, list[str]] = field(default_factory=dict)  # split -> scenario/log ids (subset of its dir)
     targets: str = "focal"  # focal | scored (focal + scored) | vehicles | agents (the last two for sensor logs)
