@@ -19,19 +19,12 @@ from retrospect.models.laformer import LAformer
 from retrospect.systems.closed_loop import ClosedLoopSystem
 from retrospect.utils.checkpoints import PredictorCheckpointError, load_predictor_weights
 from test_config import compose_train
+from test_models import one_thread  # noqa: F401 - its autouse fixture (one torch thread) applies here too
 
 REFERENCE = Path(__file__).parent / "fixtures" / "laformer_reference.pt"
 SPEC = RolloutSpec(history=4, future=6, steps=5, stride=2, agent_radius=30.0, max_agents=6, max_lanes=10)
 SMALL = {"_target_": "retrospect.models.laformer.LAformer", "num_modes": 3, "future_len": 6, "history_len": 4,
          "hidden_dim": 16, "fusion_heads": 2, "lane_heads": 2}  # fmt: skip
-
-
-@pytest.fixture(autouse=True)
-def one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 @pytest.fixture(scope="module")
