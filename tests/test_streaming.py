@@ -3,11 +3,11 @@ the same checkpoint, nothing that has not been measured reaches the buffer, and 
 
 Parity is checked against the offline samples themselves (``build_rollout`` + ``collate_rollouts`` +
 ``ClosedLoopSystem.rollout``): each sample's window is replayed from its first frame, its target named, and the
-live predictions at its R steps are compared in world coordinates. Offline, the context agents of a rollout are
-chosen once from the distances at all R steps, so an earlier step can hold an agent only a later step brought near
-(or one not measured yet, with an empty history). The live predictor can only choose from what it has seen: with a
-predictor that reads context agents (LAformer) the comparison covers the steps where both choices agree, found by
-identifying the offline sample's agents in the recording; the map-free GRU without neighbours covers every step.
+live predictions at all R steps are compared in world coordinates, with the same context agents per step (offline
+a step keeps the agents within ``agent_radius`` of the target in its own history, ``data/batch.py``; live the same
+rule on the frames seen so far). The one case the live predictor cannot follow is a rollout whose agent pool was
+cut at ``max_agents`` (ranked by distances at all R steps, later ones included); such samples are left out, and
+counted.
 """
 
 from __future__ import annotations
@@ -100,26 +100,32 @@ def replay_windows(predictor: StreamingPredictor, recording: Recording, samples:
     return out
 
 
-def compare(system, predictor, recording, samples, spec, reads_context: bool) -> tuple[int, int, float]:
-    """-> (steps compared, steps in all, largest difference in metres); asserts every compared step agrees."""
+def full_pool(samples: list[RolloutSample], spec: RolloutSpec) -> list[RolloutSample]:
+    """The samples whose agent pool reached ``max_agents``: it may have been cut using later steps' distances."""
+    return [s for s in samples if s.num_agents >= spec.max_agents]
+
+
+def compare(system, predictor, recording, samples, spec) -> dict[str, float]:
+    """Asserts that every step of every sample has the live and the offline context agents and predictions alike;
+    -> steps compared, of them ``narrowed`` where the step's context is smaller than the sample's agent pool (the
+    per-step rule at work), and the largest difference in metres."""
     live = replay_windows(predictor, recording, samples, spec)
     offline = offline_world(system, samples, spec)
-    compared, worst = 0, 0.0
+    # offline context per step: the agents with a valid point in that step's history (models/base.py's agent_mask)
+    context = collate_rollouts(samples, spec).agent_history_valid.any(-1).numpy()  # (S, R, A)
+    compared, narrowed, worst = 0, 0, 0.0
     for i, s in enumerate(samples):
         preds = live[s.source_id]
         assert [p.index for p in preds] == [window_of(s)[1] + spec.current_index(r) for r in range(spec.steps)]
-        ids = sample_agent_ids(recording, s, spec) if reads_context else None
+        ids = sample_agent_ids(recording, s, spec)
         for r, p in enumerate(preds):
-            if ids is not None:
-                c = spec.current_index(r)
-                measured = {ids[a] for a in range(s.num_agents) if s.valid[a, c - spec.history : c + 1].any()}
-                if len(measured) < s.num_agents or measured != set(p.context_ids):
-                    # from here on the two buffers hold different predictions: stop comparing this sample
-                    break
+            expected = [ids[a] for a in np.flatnonzero(context[i, r])]
+            assert p.context_ids[0] == expected[0] and set(p.context_ids) == set(expected), (
+                f"{s.source_id} step {r}: live context {sorted(p.context_ids)} != offline {sorted(expected)}")
             diff = np.abs(p.modes - offline[i, r]).max()
             assert diff < TOLERANCE, f"{s.source_id} step {r}: live and offline differ by {diff:.2e} m"
-            compared, worst = compared + 1, max(worst, diff)
-    return compared, len(samples) * spec.steps, worst
+            compared, narrowed, worst = compared + 1, narrowed + (len(expected) < s.num_agents), max(worst, diff)
+    return {"steps": compared, "narrowed": narrowed, "worst": worst}
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -183,13 +189,11 @@ def test_sumo_replay_matches_the_offline_evaluation(model, sumo_runs, sumo_val):
     predictor = StreamingPredictor.from_checkpoint(sumo_runs[model])
     recording, samples = sumo_val
     samples = first_windows(recording, samples, 12)
+    assert not full_pool(samples, predictor.spec)  # every sample comparable: the whole of each is checked
     assert len(samples) >= 20
-    compared, total, worst = compare(predictor.system, predictor, recording, samples, predictor.spec,
-                                     reads_context=model == "laformer")  # fmt: skip
-    if model == "gru":
-        assert compared == total  # map-free, no neighbours: every step of every sample
-    else:
-        assert compared >= 100, f"only {compared} of {total} steps had the same context agents"
+    result = compare(predictor.system, predictor, recording, samples, predictor.spec)
+    assert result["steps"] == len(samples) * predictor.spec.steps
+    assert result["narrowed"] > 0  # some step has fewer context agents than its rollout's pool
     assert_buffer_matters(predictor, recording, samples[:4])
 
 
@@ -228,8 +232,9 @@ def test_interaction_replay_matches_the_offline_rollouts():
     recording = next(iter(source.recordings("train")))
     samples = first_windows(recording, list(source.rollouts("train", spec, DiscardCounter(), seed=0)), 400)
     samples = samples[:: max(len(samples) // 24, 1)]  # a spread of targets and times
-    compared, total, worst = compare(system, predictor, recording, samples, spec, reads_context=True)
-    assert compared >= 30, f"only {compared} of {total} steps had the same context agents"
+    assert not full_pool(samples, spec) and len(samples) >= 20
+    result = compare(system, predictor, recording, samples, spec)
+    assert result["steps"] == len(samples) * spec.steps and result["narrowed"] > 0
     assert_buffer_matters(predictor, recording, samples[:3])
 
 

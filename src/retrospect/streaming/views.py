@@ -4,9 +4,9 @@ targets at once.
 
 Context agents follow ``data/rollout.py``'s rule applied to the one step: agents measured in the history window
 whose closest approach to the target in it (frames where both were measured) is within ``agent_radius``, nearest
-first, at most ``max_agents - 1``. Offline, ``build_rollout`` picks them once per rollout using the distances at
-every step of the rollout, later ones included; a live predictor cannot, so the two agree wherever that choice does
-not depend on the steps still to come (see tests/test_streaming.py).
+first, at most ``max_agents - 1``: the rule ``data/batch.py`` applies to each offline step, so the live and offline
+context agree at every step (tests/test_streaming.py). The one exception: a rollout whose agent pool
+(``build_rollout``, ranked by the distances at all R steps) was cut at ``max_agents``.
 """
 
 from __future__ import annotations
