@@ -4,13 +4,21 @@ The nuScenes LAformer preset (conf/model/laformer_nuscenes.yaml: hidden 64, K=5)
 at the SUMO / nuScenes timing (2 Hz, T_h=4, T_f=12, stride 1), on a synthetic roundabout of 4 ring lanes and 4 spokes
 (~80 lane segments within 50 m of a target) with 40 vehicles driving on the rings (~30 context agents per target).
 Every target is due at every frame; the first ``--warmup`` steps fill the buffers. Per step: median and p99 of the
-whole ``step(frame)``, and the median split into its parts (inputs, predictor, buffer view, head, rest). With
-``--profile`` the top operators of torch.profiler; with ``--compile`` the same steps with the predictor and head
-under ``torch.compile`` (dynamic shapes), after warming up the compiled graphs.
+whole ``step(frame)``, and the median split into its parts (inputs, predictor, buffer view, head, rest).
 
-Timings are noisy when other processes share the CPU (note the load averages printed); compare ratios side by side.
+Variants (``--runtimes``): ``eager`` and ``torchscript`` (``StreamingPredictor(runtime="torchscript")``: predictor and
+head as frozen TorchScript traces, ``streaming/runtime.py``); with ``--compile`` also ``inductor``: both under
+``torch.compile`` with a C++ wrapper, RNNs traced (``allow_rnn``) and no guards on module attributes, the settings
+under which it was fastest (each new input shape compiles for minutes; the warm-up is left out of the timings). The
+variants run the same frames side by side, alternating frame by frame (the order swapped every frame), so they see
+the same background load; their ratios come from that one run. ``--profile``: the top operators of torch.profiler
+(eager).
 
-    python benchmarks/streaming_latency.py [--threads 2] [--targets 1 8 32] [--frames 40] [--profile] [--compile]
+Timings are noisy when other processes share the CPU (note the load averages printed): quote the ratios, and
+absolute numbers only from an idle machine.
+
+    python benchmarks/streaming_latency.py [--threads 2] [--targets 1 8 32] [--frames 40] [--runtimes eager torchscript]
+                                           [--profile] [--compile]
 """
 
 from __future__ import annotations
@@ -85,9 +93,8 @@ class PartTimer:
         live.live_buffer_view = self.timed("buffer view", live.live_buffer_view)
 
     def attach(self, predictor: StreamingPredictor) -> None:
-        system = predictor.system
-        system.predictor.forward = self.timed("predictor", system.predictor.forward)
-        system.head.forward = self.timed("head", system.head.forward)
+        predictor.run_predictor = self.timed("predictor", predictor.run_predictor)
+        predictor.run_head = self.timed("head", predictor.run_head)
 
     def timed(self, name, fn):
         def wrapper(*args, **kwargs):
@@ -100,24 +107,49 @@ class PartTimer:
         return wrapper
 
 
-def run(predictor: StreamingPredictor, timer: PartTimer, targets: int, agents: int, count: int, warmup: int) -> dict:
-    predictor.policy = TargetPolicy("ids", tuple(f"car{i}" for i in range(targets)))
-    predictor.reset()
-    steps, parts = [], defaultdict(list)
+def run(variants: dict[str, StreamingPredictor], timer: PartTimer, targets: int, agents: int, count: int,
+        warmup: int) -> dict[str, dict]:  # fmt: skip
+    """Step every variant through the same frames, alternating frame by frame; -> name -> median, p99, parts."""
+    steps, parts = defaultdict(list), defaultdict(lambda: defaultdict(list))
+    for p in variants.values():
+        p.policy = TargetPolicy("ids", tuple(f"car{i}" for i in range(targets)))
+        p.reset()
+    names = list(variants)
     for frame in frames(agents, count):
-        timer.seconds.clear()
-        t0 = time.perf_counter()
-        out = predictor.step(frame)
-        dt = time.perf_counter() - t0
-        if out and frame.index >= warmup:
-            assert len(out) == targets
-            steps.append(dt)
-            for k, v in timer.seconds.items():
-                parts[k].append(v)
-            parts["rest"].append(dt - sum(timer.seconds.values()))
-    steps = np.asarray(steps) * 1e3
-    return {"targets": targets, "median": float(np.median(steps)), "p99": float(np.percentile(steps, 99)),
-            "parts": {k: float(np.median(v)) * 1e3 for k, v in parts.items()}}  # fmt: skip
+        for name in names if frame.index % 2 == 0 else names[::-1]:
+            timer.seconds.clear()
+            t0 = time.perf_counter()
+            out = variants[name].step(frame)
+            dt = time.perf_counter() - t0
+            if out and frame.index >= warmup:
+                assert len(out) == targets
+                steps[name].append(dt)
+                for k, v in timer.seconds.items():
+                    parts[name][k].append(v)
+                parts[name]["rest"].append(dt - sum(timer.seconds.values()))
+    result = {}
+    for name in names:
+        ms = np.asarray(steps[name]) * 1e3
+        result[name] = {"targets": targets, "median": float(np.median(ms)), "p99": float(np.percentile(ms, 99)),
+                        "parts": {k: float(np.median(v)) * 1e3 for k, v in parts[name].items()}}  # fmt: skip
+    return result
+
+
+def inductor(predictor: StreamingPredictor) -> StreamingPredictor:
+    """``predictor`` with its networks under ``torch.compile`` (the settings under which it was fastest here)."""
+    options = {"cpp_wrapper": True, "guard_filter_fn": torch.compiler.skip_guard_on_all_nn_modules_unsafe}
+
+    def compiled(module):
+        fn = torch.compile(module, options=options)
+
+        def call(*args):
+            with torch._dynamo.config.patch(allow_rnn=True):  # else every GRU is a graph break
+                return fn(*args)
+
+        return call
+
+    predictor.run_predictor, predictor.run_head = compiled(predictor.run_predictor), compiled(predictor.run_head)
+    return predictor
 
 
 def profile(predictor: StreamingPredictor, targets: int, agents: int, rows: int = 15) -> str:
@@ -143,48 +175,44 @@ def main() -> None:
     ap.add_argument("--agents", type=int, default=40)
     ap.add_argument("--frames", type=int, default=40)
     ap.add_argument("--warmup", type=int, default=10)
+    ap.add_argument("--runtimes", nargs="+", default=list(live.RUNTIMES), choices=list(live.RUNTIMES))
     ap.add_argument("--profile", action="store_true")
     ap.add_argument("--compile", action="store_true")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     load_before = os.getloadavg()[0]
     timer = PartTimer()
-    predictor = StreamingPredictor(build_system(), spec_from_data_config(DATA))
-    predictor.set_map(roundabout())
-    variants = [("eager", predictor)]
+    variants = {r: StreamingPredictor(build_system(), spec_from_data_config(DATA), runtime=r) for r in args.runtimes}
     if args.compile:
-        compiled = StreamingPredictor(build_system(), spec_from_data_config(DATA))
-        compiled.set_map(roundabout())
-        compiled.system.predictor.forward = torch.compile(compiled.system.predictor.forward, dynamic=True)
-        compiled.system.head.forward = torch.compile(compiled.system.head.forward, dynamic=True)
-        variants.append(("compiled", compiled))
-    for _, p in variants:
+        variants["inductor"] = inductor(StreamingPredictor(build_system(), spec_from_data_config(DATA)))
+    for p in variants.values():
+        p.set_map(roundabout())
         timer.attach(p)
-    if args.compile:
-        t0 = time.perf_counter()
-        for n in args.targets:  # compile (and recompile for new shapes) outside the timings
-            run(compiled, timer, n, args.agents, args.warmup + 3, args.warmup)
-        print(f"torch.compile warm-up: {time.perf_counter() - t0:.0f} s")
-    # interleaved, so both variants see the same background load
+    t0 = time.perf_counter()
+    for n in args.targets:  # traces and compiled graphs for each input shape, outside the timings
+        run(variants, timer, n, args.agents, args.warmup + 3, args.warmup)
+    warm = time.perf_counter() - t0
     results = defaultdict(list)
     for n in args.targets:
-        for name, p in variants:
-            results[name].append(run(p, timer, n, args.agents, args.frames, args.warmup))
+        for name, r in run(variants, timer, n, args.agents, args.frames, args.warmup).items():
+            results[name].append(r)
     load = os.getloadavg()[0]
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads on {os.cpu_count()} cores, "
-          f"{args.agents} agents, {args.frames - args.warmup} measured steps; load average before/after: "
-          f"{load_before:.2f}/{load:.2f}")  # fmt: skip
-    names = list(results["eager"][0]["parts"])
-    header = f"{'variant':9} {'targets':>7} {'median ms':>10} {'p99 ms':>8} {'ms/target':>10}  "
+          f"{args.agents} agents, {args.frames - args.warmup} measured steps; warm-up {warm:.0f} s; load average "
+          f"before/after: {load_before:.2f}/{load:.2f}")  # fmt: skip
+    names = list(next(iter(results.values()))[0]["parts"])
+    base = next(iter(results))
+    header = f"{'variant':11} {'targets':>7} {'median ms':>10} {'p99 ms':>8} {'ms/target':>10} {'vs ' + base:>10}  "
     print(header + "  ".join(f"{n:>11}" for n in names))
     for name, rows in results.items():
-        for r in rows:
-            print(f"{name:9} {r['targets']:>7} {r['median']:>10.2f} {r['p99']:>8.2f} {r['median'] / r['targets']:>10.2f}  "
-                  + "  ".join(f"{r['parts'].get(n, 0.0):>11.2f}" for n in names))  # fmt: skip
+        for r, b in zip(rows, results[base]):
+            cells = "  ".join(f"{r['parts'].get(n, 0.0):>11.2f}" for n in names)
+            print(f"{name:11} {r['targets']:>7} {r['median']:>10.2f} {r['p99']:>8.2f} {r['median'] / r['targets']:>10.2f} "
+                  f"{r['median'] / b['median']:>9.2f}x  {cells}")  # fmt: skip
     if args.profile:
         for n in (args.targets[0], args.targets[-1]):
-            print(f"\ntorch.profiler, eager, {n} target(s), 10 steps, by self CPU time:")
-            print(profile(predictor, n, args.agents))
+            print(f"\ntorch.profiler, {base}, {n} target(s), 10 steps, by self CPU time:")
+            print(profile(variants[base], n, args.agents))
     print("(parts: medians of each part over the steps, so they need not add up to the median step)")
 
 

@@ -215,7 +215,8 @@ def system_for(data: dict, model: dict, buffer_size: int = 6, num_modes: int = 6
     return system.eval()
 
 
-def test_interaction_replay_matches_the_offline_rollouts():
+@pytest.mark.parametrize("runtime", ["eager", "torchscript"])
+def test_interaction_replay_matches_the_offline_rollouts(runtime):
     from retrospect.data.sources.interaction import InteractionSource
 
     root = shared_path("interaction")
@@ -226,7 +227,7 @@ def test_interaction_replay_matches_the_offline_rollouts():
     laformer = OmegaConf.to_container(OmegaConf.load(CONF / "model" / "laformer_nuscenes.yaml"))
     laformer = {k: v for k, v in laformer.items() if k != "defaults" and not str(v).startswith("${")}
     system = system_for(data, laformer)
-    predictor = StreamingPredictor(system, spec_from_data_config(data))
+    predictor = StreamingPredictor(system, spec_from_data_config(data), runtime=runtime)
     spec = predictor.spec
     assert (spec.history, spec.future, spec.stride, spec.steps) == (10, 30, 5, 7)
     recording = next(iter(source.recordings("train")))
@@ -278,8 +279,9 @@ def same_prediction(a, b) -> bool:
     )
 
 
-def test_a_changed_future_changes_no_prediction_before_it():
-    recording, after = make_recording(num_agents=8, num_steps=60), 30
+@pytest.mark.parametrize("after", [30, 31])  # a frame the targets are predicted at (every 2nd from 4), one between
+def test_a_changed_future_changes_no_prediction_before_it(after):
+    recording = make_recording(num_agents=8, num_steps=60)
     predictor = StreamingPredictor(system_for(SYNTHETIC, SMALL_LAFORMER, buffer_size=3), spec_from_data_config(SYNTHETIC))
     original = live_run(predictor, recording)
     changed = live_run(predictor, with_changed_future(recording, after))
@@ -319,6 +321,30 @@ def test_the_buffer_holds_exactly_the_measured_points():
             checked += int(m.sum())
     assert checked > 200
     assert ("veh0", 26) not in made and ("veh0", 22) in made  # no prediction where the target was not measured
+
+
+@pytest.mark.parametrize("model", ["laformer", "laformer_memory", "gru"])
+def test_the_torchscript_runtime_replays_like_eager(model):
+    """Frozen traces, one per regime of input sizes: the same predictions, buffers and memory as the eager modules
+    through the regimes of a drive (one target then two, one context agent and a few, one lane segment or three)."""
+    config = {"laformer": SMALL_LAFORMER, "laformer_memory": {**SMALL_LAFORMER, "memory": 2}, "gru": SMALL_GRU}[model]
+    data = {**SYNTHETIC, "agent_radius": 40.0, "lane_radius": 10.0, "max_lanes": 3}  # 1 to 5 agents, 1 to 3 lanes
+    recording = make_recording(num_agents=12, num_steps=40)
+    policy = TargetPolicy("ids", ("veh0", "veh2"))  # veh2 starts at frame 20: first one target per call, then two
+    spec = spec_from_data_config(data)
+    eager = StreamingPredictor(system_for(data, config, buffer_size=3), spec, policy)
+    traced = StreamingPredictor(system_for(data, config, buffer_size=3), spec, policy, runtime="torchscript")
+    a, b = live_run(eager, recording), live_run(traced, recording)
+    assert len(a) == len(b) > 20 and sum(p.past_present.any() for p in a) > 10
+    for x, y in zip(a, b):
+        assert (x.agent_id, x.index, x.context_ids) == (y.agent_id, y.index, y.context_ids)
+        np.testing.assert_allclose(y.modes, x.modes, atol=1e-4, rtol=0)
+        np.testing.assert_allclose(y.probs, x.probs, atol=1e-5, rtol=0)
+        np.testing.assert_array_equal(y.past_measured, x.past_measured)
+    assert {1, 2, 3, 4, 5} <= {len(p.context_ids) for p in a}  # sizes traced exactly (<= 4) and one above
+    traces, calls = len(traced.run_predictor.traces), len({p.index for p in a})
+    assert 3 <= traces < calls  # several regimes, each traced once and reused
+    assert not any(isinstance(m, torch.jit.ScriptModule) for m in traced.system.modules())  # eager modules untouched
 
 
 def test_realtime_replay_paces_the_frames():
@@ -395,6 +421,8 @@ def test_bad_frames_and_options_get_named_errors():
     oracle.store_prediction = "best"
     with pytest.raises(StreamingConfigError, match="oracle choice"):
         StreamingPredictor(oracle, spec_from_data_config(SYNTHETIC))
+    with pytest.raises(StreamingConfigError, match="runtime='jit' is not one of"):
+        StreamingPredictor(oracle, spec_from_data_config(SYNTHETIC), runtime="jit")
     with pytest.raises(StreamingConfigError, match="does not fit the model"):
         StreamingPredictor(system_for(SYNTHETIC, SMALL_GRU), spec_from_data_config({**SYNTHETIC, "history": 3}))
 

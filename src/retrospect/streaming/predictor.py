@@ -23,11 +23,13 @@ from retrospect.errors import StreamingConfigError
 from retrospect.heads.buffer import BufferView, ErrorBuffer
 from retrospect.streaming.buffer_view import live_buffer_view
 from retrospect.streaming.memory_view import live_memory_view
+from retrospect.streaming.runtime import TracedModule
 from retrospect.streaming.state import AgentTracks, Frame, MemoryEntry, PastPrediction, TargetState
 from retrospect.streaming.views import step_views
 from retrospect.systems.closed_loop import ClosedLoopSystem
 
 TARGET_SELECTIONS = ("moving_vehicles", "ids")
+RUNTIMES = ("eager", "torchscript")  # torchscript: predictor and head as frozen traces (streaming/runtime.py)
 
 
 @dataclass(frozen=True)
@@ -94,9 +96,13 @@ def to_world(points: np.ndarray, poses: np.ndarray) -> np.ndarray:
 
 class StreamingPredictor:
     """A ``ClosedLoopSystem`` fed frame by frame. ``spec`` is the training data's preprocessing (see
-    ``spec_from_data_config``); ``policy`` picks the targets."""
+    ``spec_from_data_config``); ``policy`` picks the targets; ``runtime`` runs the networks eagerly or as frozen
+    TorchScript traces (faster per step, equal to float rounding; ``streaming/runtime.py``)."""
 
-    def __init__(self, system: ClosedLoopSystem, spec: RolloutSpec, policy: TargetPolicy | None = None):
+    def __init__(self, system: ClosedLoopSystem, spec: RolloutSpec, policy: TargetPolicy | None = None,
+                 runtime: str = "eager"):  # fmt: skip
+        if runtime not in RUNTIMES:
+            raise StreamingConfigError(f"runtime={runtime!r} is not one of {RUNTIMES}")
         if system.head is not None and system.store_prediction != "most_likely":
             raise StreamingConfigError(f"the checkpoint's buffer stores the {system.store_prediction!r} mode, an "
                                        "oracle choice that needs the ground truth; live prediction needs "
@@ -107,6 +113,9 @@ class StreamingPredictor:
                                        f"the model (history {history}, future {system.future_len})")  # fmt: skip
         self.system = system.eval()
         self.spec, self.policy = spec, policy or TargetPolicy()
+        traced = runtime == "torchscript"
+        self.run_predictor = TracedModule(system.predictor) if traced else system.predictor
+        self.run_head = TracedModule(system.head) if traced and system.head is not None else system.head
         self.buffer_size = system.buffer_size if system.head is not None else 0
         self.memory_size = getattr(system.predictor, "memory_size", 0)  # steps of latent memory (LAformer memory=M)
         # what a step reads: the history window, the frames measured since the oldest buffer entry, and a target kept
@@ -115,14 +124,14 @@ class StreamingPredictor:
         self.reset()
 
     @classmethod
-    def from_checkpoint(cls, path: str | Path, policy: TargetPolicy | None = None,
-                        data_config: dict | None = None) -> "StreamingPredictor":  # fmt: skip
+    def from_checkpoint(cls, path: str | Path, policy: TargetPolicy | None = None, data_config: dict | None = None,
+                        runtime: str = "eager") -> "StreamingPredictor":  # fmt: skip
         """From a checkpoint of ``retrospect.train``; the preprocessing is its stored data config unless given."""
         system = ClosedLoopSystem.load_from_checkpoint(str(path), map_location="cpu")
         data = data_config if data_config is not None else system.hparams.get("data_config")
         if not data:
             raise StreamingConfigError(f"checkpoint {path} holds no data config; pass data_config=")
-        return cls(system, spec_from_data_config(dict(data)), policy)
+        return cls(system, spec_from_data_config(dict(data)), policy, runtime)
 
     # ---- scene -------------------------------------------------------------------------------------------------
     def reset(self) -> None:
@@ -172,7 +181,7 @@ class StreamingPredictor:
         if self.memory_size:
             views.inputs.memory = live_memory_view(due, views.poses, now, self.memory_size, self.spec.stride,
                                                    self.system.predictor.memory.entry_dim)  # fmt: skip
-        pred = self.system.predictor(views.inputs)
+        pred = self.run_predictor(views.inputs)
         if self.memory_size:
             for i, target in enumerate(due):
                 target.memory.append(MemoryEntry(now, views.poses[i], pred.aux["memory_entry"][i].clone()))
@@ -186,7 +195,7 @@ class StreamingPredictor:
                 view = ErrorBuffer.empty_view(n, b, f)
             else:
                 view = live_buffer_view(due, slots, views.poses, now, self.tracks, b, self.spec.stride, f)
-            out = loc + self.system.head(loc, view)
+            out = loc + self.run_head(loc, view)
             stored = out[torch.arange(n), probs.argmax(-1)]
             for i, target in enumerate(due):
                 target.predictions.append(PastPrediction(now, views.poses[i], stored[i].clone()))
