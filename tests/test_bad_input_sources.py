@@ -483,7 +483,7 @@ def test_every_source_has_one_option_set(data: str):
     """One bad-input option and one coordinate bound, spelled alike in every real-data config and schema."""
     import yaml
 
-    from retrospect.config.schema import SOURCE_SCHEMAS
+    from retrospect.config.registry import config_modules
     from retrospect.data.sources.bad_input import BadInputPolicy
     from retrospect.data.sources.base import SourceConfig
 
@@ -492,7 +492,5 @@ def test_every_source_has_one_option_set(data: str):
     assert not {k for k in source if k.startswith("on_bad_") and k != "on_bad_input"}
     assert not {"max_coordinate", "max_jump", "on_bad_track", "on_bad_file", "on_bad_sequence"} & set(source)
     name = {"argoverse": "argoverse1", "argoverse_openloop": "argoverse1"}.get(data, data)
-    import importlib
-
-    schema = importlib.import_module(SOURCE_SCHEMAS[name]).CONFIG
+    schema = config_modules("source")[name].CONFIG
     assert issubclass(schema, SourceConfig) and schema.on_bad_input is BadInputPolicy.error

@@ -3,13 +3,12 @@ fields as keywords (as Hydra instantiates ``data.source``), it is the same sourc
 
 from __future__ import annotations
 
-import importlib
 import inspect
 
 import pytest
 
 from conftest import shared_path
-from retrospect.config.schema import SOURCE_SCHEMAS
+from retrospect.config.registry import config_modules
 from retrospect.data.sources.argoverse1 import Argoverse1Source
 from retrospect.data.sources.argoverse2 import Argoverse2Source, ForecastingSource, SensorLogSource
 from retrospect.data.sources.interaction import InteractionSource
@@ -22,10 +21,15 @@ SOURCES = {"sumo": SumoSource, "interaction": InteractionSource, "argoverse1": A
            "argoverse2": Argoverse2Source, "nuscenes": NuScenesSource, "scenarionet": ScenarioNetSource}  # fmt: skip
 
 
+def test_every_source_module_is_found():
+    """Each module (or package) of retrospect.data.sources with a CONFIG is schema/source/<its name>; no other is."""
+    assert sorted(config_modules("source")) == sorted(SOURCES)
+
+
 @pytest.mark.parametrize("name", sorted(SOURCES))
 def test_a_source_takes_its_config_and_declares_no_option_itself(name):
     cls = SOURCES[name]
-    assert cls.Config is importlib.import_module(SOURCE_SCHEMAS[name]).CONFIG  # the schema Hydra checks
+    assert cls.Config is config_modules("source")[name].CONFIG  # the schema Hydra checks
     params = list(inspect.signature(cls.__init__).parameters.values())
     assert [(p.name, p.kind) for p in params] == [("self", inspect.Parameter.POSITIONAL_ONLY),
                                                   ("config", inspect.Parameter.POSITIONAL_ONLY),

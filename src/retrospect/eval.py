@@ -137,6 +137,16 @@ def check_data_fits(system: ClosedLoopSystem, data_cfg: DictConfig) -> None:
                               "checkpoint's values")  # fmt: skip
 
 
+def checked_data(cfg: DictConfig, system: ClosedLoopSystem, overrides: list[str]) -> DictConfig:
+    """The data a command on a checkpoint (eval, stream, submit) reads (``data_config_for_eval``), checked: the
+    ranges of the stored config with the overrides on top, and its timing against the checkpoint's."""
+    stored = system.hparams.get("data_config") if cfg.ckpt_path else None
+    data_cfg = data_config_for_eval(cfg, stored, overrides)
+    raise_problems(range_problems(data_cfg, "data.", DataConfig))
+    check_data_fits(system, data_cfg)
+    return data_cfg
+
+
 def run(cfg: DictConfig, overrides: list[str] | None = None) -> dict:
     validate_config(cfg)
     L.seed_everything(cfg.seed, workers=True)
@@ -145,10 +155,7 @@ def run(cfg: DictConfig, overrides: list[str] | None = None) -> dict:
                               "drop model= or ckpt_path=")  # fmt: skip
     system = load_system(cfg.ckpt_path) if cfg.ckpt_path else system_without_checkpoint(cfg)
     system.blank_buffer = cfg.eval.blank_buffer
-    stored = system.hparams.get("data_config") if cfg.ckpt_path else None
-    data_cfg = data_config_for_eval(cfg, stored, overrides or [])
-    raise_problems(range_problems(data_cfg, "data.", DataConfig))  # the stored config with the overrides on top
-    check_data_fits(system, data_cfg)
+    data_cfg = checked_data(cfg, system, overrides or [])
     datamodule = build_datamodule(data_cfg, cfg.eval)  # trainer.test builds only the val split
     output_dir = cfg.paths.output_dir
     trainer = build_trainer(cfg, output_dir)  # no callbacks: evaluation writes no checkpoints

@@ -16,13 +16,13 @@ from pathlib import Path
 
 import lightning as L
 import torch
-from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
-from retrospect.config.schema import DataConfig, register_configs
-from retrospect.config.validation import raise_problems, range_problems, validate_config
+from retrospect.config.schema import register_configs
+from retrospect.config.validation import validate_config
+from retrospect.data.datamodule import data_source
 from retrospect.errors import StreamingConfigError
-from retrospect.eval import check_data_fits, checkpoint_command, data_config_for_eval, load_system
+from retrospect.eval import checked_data, checkpoint_command, load_system
 from retrospect.streaming.animation import AnimationRecorder, render
 from retrospect.streaming.predictor import StreamingPredictor, TargetPolicy, spec_from_data_config
 from retrospect.streaming.replay import replay, source_recordings
@@ -36,14 +36,11 @@ def run(cfg: DictConfig, overrides: list[str] | None = None) -> dict:
     L.seed_everything(cfg.seed)
     torch.set_num_threads(cfg.threads)
     system = load_system(cfg.ckpt_path)
-    data_cfg = data_config_for_eval(cfg, system.hparams.get("data_config"), overrides or [])
-    raise_problems(range_problems(data_cfg, "data.", DataConfig))
-    check_data_fits(system, data_cfg)
-    data = OmegaConf.to_container(data_cfg, resolve=True)
+    data = OmegaConf.to_container(checked_data(cfg, system, overrides or []), resolve=True)
     policy = TargetPolicy(cfg.targets, tuple(str(i) for i in cfg.target_ids), cfg.min_speed)
     predictor = StreamingPredictor(system, spec_from_data_config(data), policy)
 
-    source = instantiate(data["source"])
+    source = data_source(data["source"], data["dt"])
     recording = next(itertools.islice(source_recordings(source, cfg.split, data.get("seed", 0)), cfg.recording, None), None)
     if recording is None:
         raise StreamingConfigError(f"recording={cfg.recording}: data '{data['name']}' split '{cfg.split}' has fewer "

@@ -21,14 +21,14 @@ from pathlib import Path
 
 import lightning as L
 import torch
-from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
-from retrospect.config.schema import DataConfig, register_configs
-from retrospect.config.validation import raise_problems, range_problems, validate_config
+from retrospect.config.schema import register_configs
+from retrospect.config.validation import validate_config
+from retrospect.data.datamodule import data_source
 from retrospect.data.rollout import DiscardCounter, RolloutSpec
-from retrospect.errors import DataSourceError, SubmissionError
-from retrospect.eval import check_data_fits, checkpoint_command, data_config_for_eval, load_system
+from retrospect.errors import SubmissionError
+from retrospect.eval import checked_data, checkpoint_command, load_system
 from retrospect.submission import av1_h5, av2_parquet, nuscenes_json
 from retrospect.submission.benchmarks import benchmark_of, check_timing
 from retrospect.submission.forecasts import forecasts
@@ -37,10 +37,6 @@ from retrospect.submission.samples import submission_rollouts
 log = logging.getLogger("retrospect.submit")
 register_configs()
 WRITERS = {"nuscenes": nuscenes_json, "argoverse2": av2_parquet, "argoverse1": av1_h5}
-
-
-def rollout_spec(data: dict) -> RolloutSpec:
-    return RolloutSpec(**{f.name: data[f.name] for f in dataclasses.fields(RolloutSpec) if f.name in data})
 
 
 def split_size(source, benchmark, split: str) -> int:
@@ -53,10 +49,7 @@ def run(cfg: DictConfig, overrides: list[str] | None = None) -> dict:
     L.seed_everything(cfg.seed)
     torch.set_num_threads(cfg.threads)
     system = load_system(cfg.ckpt_path)
-    data_cfg = data_config_for_eval(cfg, system.hparams.get("data_config"), overrides or [])
-    raise_problems(range_problems(data_cfg, "data.", DataConfig))
-    check_data_fits(system, data_cfg)
-    data = OmegaConf.to_container(data_cfg, resolve=True)
+    data = OmegaConf.to_container(checked_data(cfg, system, overrides or []), resolve=True)
     benchmark = benchmark_of(data, cfg.format)
     check_timing(benchmark, data, system.num_modes)
     buffer = (cfg.buffer or benchmark.buffer) if system.head is not None else "none"
@@ -64,13 +57,10 @@ def run(cfg: DictConfig, overrides: list[str] | None = None) -> dict:
         log.warning("buffer=rollout: the head reads the rollout's earlier steps, whose histories reach %s s before the "
                     "token; the nuScenes challenge allows 2 s (buffer=blank)",
                     (data["history"] + (data["steps"] - 1) * data["stride"]) * data["dt"])  # fmt: skip
-    spec = rollout_spec(data)
+    spec = RolloutSpec.of(data)
     if buffer != "rollout":  # one step: its predictions are those of a rollout's last step with an empty buffer
         spec = dataclasses.replace(spec, steps=1)
-    source = instantiate(data["source"])
-    if abs(float(getattr(source, "dt", data["dt"])) - float(data["dt"])) > 1e-9:
-        raise DataSourceError(f"data.source.dt={source.dt} differs from data.dt={data['dt']}; set data.source.dt: "
-                              "${..dt} in the data config")  # fmt: skip
+    source = data_source(data["source"], data["dt"])
     discards = DiscardCounter()
     samples = submission_rollouts(source, benchmark, cfg.split, spec, discards)
     predicted = list(forecasts(system, samples, spec, cfg.batch_size, blank_buffer=buffer == "blank"))

@@ -6,6 +6,7 @@ metrics and ``metrics.json`` (per-rollout-step minADE / minFDE / MR of the best 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 from pathlib import Path
@@ -19,8 +20,10 @@ from lightning.pytorch.strategies.launchers import _MultiProcessingLauncher, _Su
 from omegaconf import DictConfig, OmegaConf
 
 from retrospect.cli_errors import report_named_errors
+from retrospect.config.options import config_of
 from retrospect.config.schema import project_root, register_configs
 from retrospect.config.validation import validate_config
+from retrospect.data.transforms import AgentDropoutConfig
 from retrospect.errors import ConfigValueError
 from retrospect.systems.closed_loop import ClosedLoopSystem
 from retrospect.utils.csv_log import keep_before_resume
@@ -56,9 +59,10 @@ def build_system(cfg: DictConfig) -> ClosedLoopSystem:
 
 
 def build_datamodule(data_cfg: DictConfig | dict, eval_cfg: DictConfig | None = None):
-    """The data module of ``data_cfg``; ``eval_cfg`` (the ``eval`` node) sets the agent dropout of val/test."""
+    """The data module of ``data_cfg``; ``eval_cfg`` (the ``eval`` node) brings the agent dropout of val/test: its
+    ``AgentDropoutConfig`` replaces the data's."""
     data_cfg = OmegaConf.create(data_cfg) if isinstance(data_cfg, dict) else data_cfg
-    dropout = {} if eval_cfg is None else {f"agent_dropout{k}": eval_cfg[f"agent_dropout{k}"] for k in ("", "_seed", "_select")}
+    dropout = {} if eval_cfg is None else dataclasses.asdict(config_of(AgentDropoutConfig, eval_cfg))
     return instantiate(data_cfg, **dropout, _recursive_=False)
 
 

@@ -44,3 +44,12 @@ def options_config(schema: type[C], config: C | None, options: Mapping[str, Any]
 def is_missing(value: Any) -> bool:
     """Whether ``value`` is OmegaConf's MISSING (``"???"``), the default of a schema field a config must set."""
     return isinstance(value, str) and value == MISSING
+
+
+def config_of(schema: type[C], node: Any) -> C:
+    """The ``schema`` part of a larger config: its fields taken out of ``node`` (a dataclass, an OmegaConf node or
+    a plain dict such as a checkpoint's ``data_config``); fields ``node`` lacks keep their defaults."""
+    get = node.get if isinstance(node, Mapping) else lambda name, default: getattr(node, name, default)
+    absent = object()
+    values = {f.name: get(f.name, absent) for f in dataclasses.fields(schema) if f.init}
+    return schema(**{name: value for name, value in values.items() if value is not absent})

@@ -3,7 +3,8 @@
 A typo (``data.rolout_steps=3``) or a wrong type (``data.steps=abc``) fails at composition with Hydra's message.
 A value out of range (``data.steps=0``) fails right after, before any work, naming the option and its range: fields
 declared with ``ranged(...)`` are checked by ``retrospect.config.validation.validate_config``.
-Each scenario source keeps its own schema beside its code (``<module>.CONFIG``); they are registered here.
+Each scenario source, predictor and head keeps its own schema beside its code (``<module>.CONFIG``); they are
+found (``config/registry.py``) and registered here.
 """
 
 from __future__ import annotations
@@ -17,14 +18,16 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, OmegaConf
 
 from retrospect.config.bounds import Bounds, ranged  # noqa: F401 (Bounds: re-exported for validation)
+from retrospect.config.registry import COMPONENT_PACKAGES, config_modules
 from retrospect.data.rollout import RolloutSpec
-from retrospect.data.transforms import SELECTIONS as DROPOUT_SELECTIONS
+from retrospect.data.transforms import AgentDropoutConfig
 
 
 @dataclass
-class DataConfig(RolloutSpec):
+class DataConfig(AgentDropoutConfig, RolloutSpec):
     """A data set: the rollout spec (``RolloutSpec``'s fields: history, future, steps, stride, crops, lane sampling;
-    timesteps on the source's grid), its source and how the data module caches and batches it."""
+    timesteps on the source's grid), the agent dropout of its val/test split (``AgentDropoutConfig``), its source and
+    how the data module caches and batches it."""
 
     _target_: str = "retrospect.data.datamodule.RolloutDataModule"
     name: str = MISSING
@@ -35,9 +38,6 @@ class DataConfig(RolloutSpec):
     pin_memory: bool = False  # page-locked batches for faster host-to-GPU copies (trainer=gpu); no effect on CPU
     cache_dir: str = MISSING
     seed: int = 0
-    agent_dropout: float = ranged(0.0, ge=0, le=1)  # OOD evaluation: fraction of non-target agents dropped (val/test only)
-    agent_dropout_seed: int = 0
-    agent_dropout_select: str = ranged("random", choices=DROPOUT_SELECTIONS)
     limit_train: Optional[int] = ranged(None, ge=1)  # use only the first N training scenarios (None = all)
     limit_val: Optional[int] = ranged(None, ge=1)
     source: Any = MISSING  # the source's node (its own schema, retrospect.data.sources.*), or a source object
@@ -71,11 +71,9 @@ class SystemConfig:
 
 
 @dataclass
-class EvalConfig:
-    agent_dropout: float = ranged(0.0, ge=0, le=1)
-    agent_dropout_seed: int = 0
-    # which agents: random (paper) | nearest (those closest to the target) | leader (data/transforms.py)
-    agent_dropout_select: str = ranged("random", choices=DROPOUT_SELECTIONS)
+class EvalConfig(AgentDropoutConfig):
+    """The evaluation's options: the OOD agent dropout (``AgentDropoutConfig``, in place of the data's) and more."""
+
     blank_buffer: bool = False  # diagnostic: hide the error buffer from the head at every step
 
 
@@ -168,24 +166,6 @@ class TablesConfig:
     paths: PathsConfig = field(default_factory=PathsConfig)
 
 
-#: Modules whose ``CONFIG`` dataclass is the schema of one source, stored as ``schema/source/<name>``.
-SOURCE_SCHEMAS = {
-    "sumo": "retrospect.data.sources.sumo.source",
-    "interaction": "retrospect.data.sources.interaction",
-    "argoverse1": "retrospect.data.sources.argoverse1",
-    "argoverse2": "retrospect.data.sources.argoverse2",
-    "nuscenes": "retrospect.data.sources.nuscenes",
-    "scenarionet": "retrospect.data.sources.scenarionet",
-}
-
-#: Modules whose ``CONFIG`` dataclass is the schema of one predictor, stored as ``schema/model/<name>``.
-MODEL_SCHEMAS = {
-    "laformer": "retrospect.models.laformer",
-    "gru": "retrospect.models.gru_predictor",
-    "physics": "retrospect.models.physics",
-}
-
-
 def project_root() -> str:
     """The checkout's root (the folder holding ``conf/``): ``src/retrospect/config`` -> three levels up."""
     return str(Path(__file__).resolve().parents[3])
@@ -203,9 +183,7 @@ def register_configs() -> None:
     cs.store(group="schema", name="submit_root", node=importlib.import_module("retrospect.submission.config").SubmitRootConfig)
     cs.store(group="schema", name="tables", node=TablesConfig)
     cs.store(group="schema", name="data", node=DataConfig)
-    # each head module of retrospect.heads declares its own schema (heads/__init__.py finds them)
-    head_schemas = importlib.import_module("retrospect.heads").head_modules()
-    for group, table in (("schema/source", SOURCE_SCHEMAS), ("schema/model", MODEL_SCHEMAS), ("schema/head", head_schemas)):
-        for name, module in table.items():
-            mod = importlib.import_module(module)
-            cs.store(group=group, name=name, node=mod.CONFIG)
+    # every source, predictor and head module declares its own schema (config/registry.py finds them)
+    for group in COMPONENT_PACKAGES:
+        for name, module in config_modules(group).items():
+            cs.store(group=f"schema/{group}", name=name, node=module.CONFIG)

@@ -37,6 +37,18 @@ def _jsonable(value: Any) -> Any:
     return json.loads(json.dumps(value, default=str))
 
 
+def data_source(source: Any, dt: float) -> Any:
+    """The scenario source of a data config's ``source`` (its node or a source object), checked to record on the
+    data's time grid ``dt`` (the data module, ``retrospect.stream`` and ``retrospect.submit`` read sources so)."""
+    config = OmegaConf.to_container(source, resolve=True) if isinstance(source, DictConfig) else source
+    source = instantiate(config) if isinstance(config, dict) else config
+    source_dt = getattr(source, "dt", None)
+    if source_dt is not None and abs(float(source_dt) - float(dt)) > 1e-9:
+        raise DataSourceError(f"data.source.dt={source_dt} differs from data.dt={dt}; set data.source.dt: ${{..dt}} in "
+                              "the data config")  # fmt: skip
+    return source
+
+
 class EpochShuffleSampler(Sampler[int]):
     """A fresh permutation per epoch drawn from (seed, epoch) alone: resuming from a checkpoint replays exactly the
     order an uninterrupted run would see (Lightning calls ``set_epoch`` on samplers that have it)."""
@@ -76,19 +88,12 @@ class RolloutDataModule(L.LightningDataModule):
         cfg = self.config = options_config(DataConfig, config, options, "data.")
         self.name, self.dt = cfg.name, cfg.dt
         self.spec = RolloutSpec.of(cfg)
-        source = cfg.source
-        self.source_cfg = OmegaConf.to_container(source, resolve=True) if isinstance(source, DictConfig) else source
-        self.source = instantiate(self.source_cfg) if isinstance(self.source_cfg, dict) else self.source_cfg
-        source_dt = getattr(self.source, "dt", None)
-        if source_dt is not None and abs(float(source_dt) - float(cfg.dt)) > 1e-9:
-            raise DataSourceError(
-                f"data.source.dt={source_dt} differs from data.dt={cfg.dt}; set data.source.dt: ${{..dt}} in the data config"
-            )
+        self.source = data_source(cfg.source, cfg.dt)
         self.cache_dir = Path(cfg.cache_dir)
         self.batch_size, self.eval_batch_size, self.num_workers = cfg.batch_size, cfg.eval_batch_size, cfg.num_workers
         self.pin_memory = cfg.pin_memory
         self.seed = cfg.seed
-        self.agent_dropout = AgentDropout(cfg.agent_dropout, cfg.agent_dropout_seed, cfg.agent_dropout_select)
+        self.agent_dropout = AgentDropout.of(cfg)
         self.limit_train, self.limit_val = cfg.limit_train, cfg.limit_val
         self.stores: dict[str, RolloutStore] = {}
 

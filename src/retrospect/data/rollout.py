@@ -8,13 +8,13 @@ collate time, so a step's history can never contain anything after that step's c
 from __future__ import annotations
 
 from collections import Counter
-from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any, Iterator
 
 import numpy as np
 
 from retrospect.config.bounds import ranged, required
+from retrospect.config.options import config_of
 from retrospect.data.geometry import rotate, to_frame, wrap_angle
 from retrospect.data.lanes import LaneSegments, nearest_segments, segment_lanes
 from retrospect.data.scenario import Recording, Scenario
@@ -46,10 +46,7 @@ class RolloutSpec:
     def of(cls, data: Any) -> "RolloutSpec":
         """The spec of a data config: a ``DataConfig``, an OmegaConf node or a plain dict (a checkpoint's
         ``data_config``); keys it lacks keep their defaults."""
-        get = data.get if isinstance(data, Mapping) else lambda name, default: getattr(data, name, default)
-        missing = object()
-        values = {f.name: get(f.name, missing) for f in fields(cls)}
-        return cls(**{name: value for name, value in values.items() if value is not missing})
+        return config_of(cls, data)
 
     @property
     def window(self) -> int:

@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import dataclasses
 import zlib
+from typing import Any
 
 import numpy as np
 
+from retrospect.config.bounds import ranged
+from retrospect.config.options import config_of
 from retrospect.data.rollout import RolloutSample
 
 SELECTIONS = ("random", "nearest", "leader")
@@ -39,6 +42,18 @@ def leaders(sample: RolloutSample) -> np.ndarray:
     return np.unique(dist[:, frames].argmin(0))
 
 
+@dataclasses.dataclass
+class AgentDropoutConfig:
+    """The options of the OOD agent dropout, declared once: the ``data`` node (``DataConfig``) and the ``eval`` node
+    (``EvalConfig``) extend it. An evaluation's (``eval=ood``, ``eval.agent_dropout=0.1``) replaces the data's
+    (``train.build_datamodule``); a checkpoint's stored data config holds them under the same names."""
+
+    agent_dropout: float = ranged(0.0, ge=0, le=1)  # fraction of the non-target agents dropped (val/test only)
+    agent_dropout_seed: int = 0
+    # which agents: random (paper) | nearest (those closest to the target) | leader (see AgentDropout)
+    agent_dropout_select: str = ranged("random", choices=SELECTIONS)
+
+
 @dataclasses.dataclass(frozen=True)
 class AgentDropout:
     """Out-of-distribution evaluation (paper, Sec. IV-4): drop a fraction ``p`` of the non-target agents.
@@ -58,6 +73,12 @@ class AgentDropout:
     p: float
     seed: int = 0
     select: str = "random"
+
+    @classmethod
+    def of(cls, options: Any) -> "AgentDropout":
+        """The dropout that a node with the ``AgentDropoutConfig`` options (a data config, the ``eval`` node) sets."""
+        config = config_of(AgentDropoutConfig, options)
+        return cls(config.agent_dropout, config.agent_dropout_seed, config.agent_dropout_select)
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.p <= 1.0:

@@ -98,8 +98,10 @@ class Predictor(nn.Module):
     def forward(self, inputs: StepInputs) -> Prediction:  # pragma: no cover - interface
         raise NotImplementedError
 
-    def loss(self, prediction: Prediction, inputs: StepInputs) -> dict[str, torch.Tensor]:  # pragma: no cover
-        raise NotImplementedError
+    def loss(self, prediction: Prediction, inputs: StepInputs) -> dict[str, torch.Tensor]:
+        """The predictor's own loss. The default scores its output as ``output_loss`` scores a corrected one (a
+        predictor with losses of its own, as LAformer's lane and refinement terms, overrides it)."""
+        return self.output_loss(prediction.loc, prediction, inputs)
 
     def output_loss(self, loc: torch.Tensor, prediction: Prediction, inputs: StepInputs) -> dict[str, torch.Tensor]:
         """The loss of ``loc`` (N, K, F, 2), the prediction corrected by a head, scored as this predictor's own

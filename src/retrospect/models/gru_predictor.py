@@ -6,12 +6,12 @@ and smoke runs fast and serves as a lane-free baseline.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import torch
 from omegaconf import MISSING
 from torch import nn
 
-from retrospect.losses import laplace as L
 from retrospect.models.base import Prediction, Predictor, StepInputs
 from retrospect.models.layers import (
     AGENT_POINT_DIM,
@@ -29,6 +29,7 @@ from retrospect.models.layers import (
 class GRUPredictorConfig:
     """Schema of ``conf/model/gru.yaml`` (stored as ``schema/model/gru``)."""
 
+    SCHEMA_NAME: ClassVar[str] = "gru"  # the module keeps the name checkpoints' _target_ imports it by
     _target_: str = "retrospect.models.gru_predictor.GRUPredictor"
     num_modes: int = MISSING  # K
     future_len: int = MISSING  # T_f
@@ -101,10 +102,3 @@ class GRUPredictor(Predictor):
         logits = self.pi(torch.cat([enc[:, None].expand(n, k, h), modes], dim=-1)).squeeze(-1)
         _, loc, scale = self.decoder(modes, enc)
         return Prediction(loc=loc, scale=scale, logits=logits, aux={"embedding": enc})
-
-    def loss(self, prediction: Prediction, inputs: StepInputs) -> dict[str, torch.Tensor]:
-        """``reg`` best-mode Laplace NLL and ``cls`` soft-target CE, means over samples with a valid future step."""
-        out = L.mixture_scores(prediction.loc, prediction.scale, prediction.logits, inputs.target_future,
-                               inputs.target_future_valid)  # fmt: skip
-        out["total"] = out["reg"] + out["cls"]
-        return out

@@ -39,7 +39,6 @@ import torch
 from omegaconf import MISSING
 
 from retrospect.data.geometry import wrap_angle
-from retrospect.losses import laplace as L
 from retrospect.models.base import Prediction, Predictor, StepInputs
 from retrospect.models.layers import PredictorConfigError, check_inputs
 
@@ -288,13 +287,6 @@ class PhysicsPredictor(Predictor):
             loc, aux["chosen"] = closest_to_truth(loc, inputs.target_future, inputs.target_future_valid)
             logits = loc.new_zeros(loc.shape[0], 1)
         return Prediction(loc=loc, scale=torch.full_like(loc, self.scale), logits=logits, aux=aux)
-
-    def loss(self, prediction: Prediction, inputs: StepInputs) -> dict[str, torch.Tensor]:
-        """The scores every predictor reports (best-mode Laplace NLL ``reg``, mode CE ``cls``); nothing trains."""
-        out = L.mixture_scores(prediction.loc, prediction.scale, prediction.logits, inputs.target_future,
-                               inputs.target_future_valid)  # fmt: skip
-        out["total"] = out["reg"] + out["cls"]
-        return out
 
 
 def closest_to_truth(loc: torch.Tensor, target: torch.Tensor, valid: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

@@ -10,7 +10,7 @@ leaves this step's. State is bounded: agents and targets unseen for the stored w
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -83,7 +83,7 @@ def spec_from_data_config(data: dict) -> RolloutSpec:
     missing = [k for k in ("history", "future", "steps") if k not in data]
     if missing:
         raise StreamingConfigError(f"the data config lacks {missing}; pass a checkpoint of retrospect.train")
-    return RolloutSpec(**{f.name: data[f.name] for f in fields(RolloutSpec) if f.name in data})
+    return RolloutSpec.of(data)
 
 
 def to_world(points: np.ndarray, poses: np.ndarray) -> np.ndarray:

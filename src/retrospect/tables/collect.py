@@ -19,8 +19,6 @@ from retrospect import heads
 from retrospect.tables import figures
 from retrospect.tables.stats import bootstrap_interval, mean_std, paired_differences
 
-HEAD_ORDER = {"none": 0, "ret_s": 1, "ret_c": 2}
-
 
 def head_label(head: str) -> str:
     """A head's row label: its ``CONFIG.LABEL`` (retrospect.heads), else its name."""
@@ -54,7 +52,7 @@ def group(recs: list[dict]) -> dict[tuple, list[dict]]:
     out: dict[tuple, list[dict]] = defaultdict(list)
     for r in recs:
         out[(r.get("physics", False), r.get("model"), r["head"], r["B"], r["K"], r.get("memory", 0))].append(r)
-    return dict(sorted(out.items(), key=lambda kv: (not kv[0][0], HEAD_ORDER.get(kv[0][2], 9), kv[0][3], kv[0][5])))
+    return dict(sorted(out.items(), key=lambda kv: (not kv[0][0], figures.head_rank(kv[0][2]), kv[0][3], kv[0][5])))
 
 
 def _pm(values: list[float], digits: int = 3) -> str:
@@ -146,7 +144,7 @@ def curve_table(title: str, recs: list[dict]) -> str:
 
 def budget_table(title: str, recs: list[dict]) -> str:
     """Rows: the predictor's training epochs; columns: baseline and each head, with the relative gain."""
-    heads = sorted({r["head"] for r in recs if r["head"] != "none"}, key=lambda h: HEAD_ORDER.get(h, 9))
+    heads = sorted({r["head"] for r in recs if r["head"] != "none"}, key=figures.head_rank)
     rows = figures.budget_rows(recs)
     header = "| predictor epochs | baseline | " + " | ".join(f"{head_label(h)} | gain" for h in heads) + " |"
     lines = [f"### {title}", "", header, "|---|---|" + "---|---|" * len(heads)]
@@ -164,7 +162,7 @@ def budget_table(title: str, recs: list[dict]) -> str:
 
 
 def buffer_table(title: str, recs: list[dict]) -> str:
-    heads = sorted({r["head"] for r in recs if r["head"] != "none"}, key=lambda h: HEAD_ORDER.get(h, 9))
+    heads = sorted({r["head"] for r in recs if r["head"] != "none"}, key=figures.head_rank)
     sizes = sorted({r["B"] for r in recs if r["head"] != "none"})
     lines = [f"### {title}", "", "| model | " + " | ".join(f"B={b}" for b in sizes) + " |", "|---|" + "---|" * len(sizes)]
     for h in heads:

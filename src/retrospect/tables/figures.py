@@ -15,7 +15,13 @@ from matplotlib.figure import Figure
 
 from retrospect.heads import head_label
 
+#: The order of the heads in tables and legends: the baseline, Ret-S, Ret-C, then any other head.
 HEAD_ORDER = {"none": 0, "ret_s": 1, "ret_c": 2}
+
+
+def head_rank(head: str) -> int:
+    """A head's place in ``HEAD_ORDER`` (a head it does not list comes after those it does)."""
+    return HEAD_ORDER.get(head, len(HEAD_ORDER))
 
 
 def label(head: str) -> str:
@@ -55,7 +61,7 @@ def plot_steps(recs: list[dict], physics: list[dict], path: Path, title: str) ->
     by: dict[tuple, list[dict]] = defaultdict(list)
     for r in recs:
         by[(r["head"], r["B"], r.get("model"), r.get("memory", 0))].append(r)
-    for (head, _b, model, memory), runs in sorted(by.items(), key=lambda kv: (HEAD_ORDER.get(kv[0][0], 9), kv[0][3])):
+    for (head, _b, model, memory), runs in sorted(by.items(), key=lambda kv: (head_rank(kv[0][0]), kv[0][3])):
         steps = _mean(runs)
         name = label(head) + (f" + memory (M={memory})" if memory else "")
         ax.plot(range(1, len(steps) + 1), steps, marker="o", label=f"{name} ({model}, n={len(runs)})")
@@ -98,7 +104,7 @@ def plot_budget(recs: list[dict], physics: list[dict], path: Path, title: str) -
     """Left: final-step minADE against the predictor's epochs; right: each head's gain against the baseline's minADE."""
     rows = budget_rows(recs)
     fig, (left, right) = _figure(2)
-    heads = sorted({h for row in rows.values() for h in row}, key=lambda h: HEAD_ORDER.get(h, 9))
+    heads = sorted({h for row in rows.values() for h in row}, key=head_rank)
     for h in heads:
         pts = [(e, row[h]) for e, row in rows.items() if h in row]
         left.plot(*zip(*pts), marker="o", label=label(h))
@@ -120,7 +126,7 @@ def plot_budget(recs: list[dict], physics: list[dict], path: Path, title: str) -
 def plot_buffer(recs: list[dict], baselines: list[dict], path: Path, title: str) -> None:
     """Final-step minADE against the buffer length B for each head, the baseline as a line."""
     fig, (ax,) = _figure()
-    for h in sorted({r["head"] for r in recs if r["head"] != "none"}, key=lambda h: HEAD_ORDER.get(h, 9)):
+    for h in sorted({r["head"] for r in recs if r["head"] != "none"}, key=head_rank):
         by_b: dict[int, list[float]] = defaultdict(list)
         for r in recs:
             if r["head"] == h:

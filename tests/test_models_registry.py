@@ -1,0 +1,129 @@
+"""A new predictor is one module and one config: a throwaway predictor, written into tmp and found as a module of
+``retrospect.models`` (no line anywhere else), composes, trains one epoch and evaluates from its checkpoint through
+the commands' Hydra path. Its loss is the base class's default (its output scored as a corrected one)."""
+
+from __future__ import annotations
+
+import sys
+import textwrap
+
+import pytest
+import torch
+from hydra.core.config_store import ConfigStore
+from omegaconf import OmegaConf
+
+import retrospect.eval as evaluate
+import retrospect.models
+import retrospect.train as train
+from retrospect.config.registry import config_modules
+from retrospect.config.schema import register_configs
+from retrospect.errors import ConfigValueError
+from test_config import compose_train
+from test_resume import TINY_SUMO
+
+TINY_PREDICTOR = '''
+    """A throwaway predictor: the target's current velocity carried on, plus learned offsets per mode."""
+
+    from dataclasses import dataclass
+
+    import torch
+    from omegaconf import MISSING
+    from torch import nn
+
+    from retrospect.config.bounds import ranged
+    from retrospect.models.base import Prediction, Predictor
+    from retrospect.models.layers import check_inputs
+
+
+    @dataclass
+    class TinyConfig:
+        _target_: str = "retrospect.models.tiny.Tiny"
+        num_modes: int = MISSING
+        future_len: int = MISSING
+        history_len: int = MISSING
+        spread: float = ranged(1.0, gt=0)
+
+
+    CONFIG = TinyConfig
+
+
+    class Tiny(Predictor):
+        def __init__(self, num_modes: int, future_len: int, history_len: int, spread: float):
+            super().__init__()
+            self.num_modes, self.future_len, self.history_len = num_modes, future_len, history_len
+            lateral = torch.linspace(-spread, spread, num_modes)[:, None] * torch.arange(1, future_len + 1) / future_len
+            self.offsets = nn.Parameter(torch.stack([torch.zeros_like(lateral), lateral], -1))  # (K, F, 2)
+            self.log_scale = nn.Parameter(torch.zeros(()))
+            self.logits = nn.Parameter(torch.zeros(num_modes))
+
+        def forward(self, inputs):
+            check_inputs(inputs, self.history_len, "Tiny.forward")
+            history = inputs.agent_history[:, 0]  # (N, H, 6): x, y, cos, sin, vx, vy
+            step = history[:, -1, :2] - history[:, -2, :2]  # the last step's displacement
+            ahead = step[:, None, None] * torch.arange(1, self.future_len + 1, device=step.device)[:, None]
+            loc = ahead + self.offsets  # (N, K, F, 2)
+            n = loc.shape[0]
+            return Prediction(loc=loc, scale=self.log_scale.exp().expand_as(loc), logits=self.logits.expand(n, -1), aux={})
+'''
+
+TINY_RUN = ["experiment=quick", "model=tiny", "head=ret_c", "B=2", "K=3", "data.limit_train=16", "data.limit_val=8",
+            "data.batch_size=8", "trainer.max_epochs=1", "logger=none", "trainer.enable_progress_bar=false",
+            "~callbacks.model_summary", "+trainer.enable_model_summary=false", *TINY_SUMO]  # fmt: skip
+
+
+@pytest.fixture
+def tiny_predictor(tmp_path, monkeypatch):
+    """The one module (in a folder added to the package's path, as if dropped into src/retrospect/models/) and the
+    one config (conf/model/tiny.yaml in a folder on Hydra's search path) -> the search path override."""
+    package = tmp_path / "models"
+    package.mkdir()
+    (package / "tiny.py").write_text(textwrap.dedent(TINY_PREDICTOR))
+    conf = tmp_path / "conf" / "model"
+    conf.mkdir(parents=True)
+    (conf / "tiny.yaml").write_text("defaults:\n  - /schema/model/tiny@_here_\n  - _self_\n\n_target_: "
+                                    "retrospect.models.tiny.Tiny\nnum_modes: ${K}\nfuture_len: ${data.future}\n"
+                                    "history_len: ${data.history}\nspread: 2.0\n")  # fmt: skip
+    monkeypatch.setattr(retrospect.models, "__path__", [*retrospect.models.__path__, str(package)])
+    register_configs()
+    yield f"hydra.searchpath=[file://{tmp_path / 'conf'}]"
+    sys.modules.pop("retrospect.models.tiny", None)
+    ConfigStore.instance().repo["schema"]["model"].pop("tiny.yaml", None)
+
+
+def test_the_predictors_keep_their_schema_names():
+    """conf/model/*.yaml name schema/model/laformer, gru and physics (gru_predictor.py declares its name)."""
+    assert {name: module.__name__ for name, module in config_modules("model").items()} == {
+        "gru": "retrospect.models.gru_predictor", "laformer": "retrospect.models.laformer",
+        "physics": "retrospect.models.physics"}  # fmt: skip
+
+
+def test_a_new_predictor_is_one_module_and_one_config(tiny_predictor, tmp_path, monkeypatch):
+    # its schema checks its options like every other: a wrong type fails at composition, a range after it
+    with pytest.raises(Exception, match="spread"):
+        compose_train(["model=tiny", "model.spread=abc", tiny_predictor])
+    with pytest.raises(ConfigValueError, match="model.spread=-1.0"):
+        train.validate_config(compose_train(["model=tiny", "model.spread=-1", tiny_predictor]))
+
+    cfg = compose_train([*TINY_RUN, f"paths.cache_dir={tmp_path / 'cache'}", tiny_predictor])
+    OmegaConf.set_struct(cfg, False)
+    cfg.paths.output_dir = str(tmp_path / "train")
+    built = []
+    build_system = train.build_system
+    monkeypatch.setattr(train, "build_system", lambda c: built.append(build_system(c)) or built[-1])
+    record = train.run(cfg)
+    system = built[0]
+    assert type(system.predictor).__name__ == "Tiny" and system.num_modes == 3  # the head is built with its K, T_f
+    assert system.head.out.weight.shape[0] == 2 * cfg.data.future
+    assert system.predictor.log_scale.item() != 0.0  # it trained, on the default loss
+    assert record["model"] == "Tiny" and record["K"] == 3 and len(record["minADE"]) == cfg.data.steps
+
+    # evaluated from its checkpoint alone
+    ckpt = record["checkpoint"] or str(tmp_path / "train" / "checkpoints" / "last.ckpt")
+    eval_cfg = compose_train([f"ckpt_path={ckpt}", "logger=none", "trainer.enable_progress_bar=false",
+                              f"paths.cache_dir={tmp_path / 'cache'}"], name="eval")  # fmt: skip
+    OmegaConf.set_struct(eval_cfg, False)
+    eval_cfg.paths.output_dir = str(tmp_path / "eval")
+    (tmp_path / "eval").mkdir()  # Hydra makes the run directory of a command
+    evaluated = evaluate.run(eval_cfg, [])
+    assert evaluated["model"] == "Tiny" and evaluated["head"] == "ret_c"
+    torch.testing.assert_close(torch.tensor(evaluated["minADE"]), torch.tensor(record["minADE"]))
