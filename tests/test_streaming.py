@@ -347,6 +347,25 @@ def test_the_torchscript_runtime_replays_like_eager(model):
     assert not any(isinstance(m, torch.jit.ScriptModule) for m in traced.system.modules())  # eager modules untouched
 
 
+class Branchy(torch.nn.Module):
+    """A size branch of the kind a trace fixes: one column is summed, more are averaged and doubled."""
+
+    def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
+        return {"y": x.sum(-1) if x.shape[1] == 1 else x.mean(-1) * 2}
+
+
+def test_the_runtime_traces_each_regime_and_keeps_the_latest():
+    from retrospect.streaming.runtime import TracedModule
+
+    module = Branchy().eval()
+    runtime = TracedModule(module, max_traces=2)
+    for batch, width in [(3, 1), (3, 2), (2, 9), (5, 12), (1, 1), (4, 3)]:
+        x = torch.randn(batch, width)
+        torch.testing.assert_close(runtime(x)["y"], module(x)["y"])
+    # regimes: width 1, 2, "more than 4" (9 and 12, any batch), then 1 and 3 again: the two latest are kept
+    assert [key[1][0][2] for key in runtime.traces] == [(1,), (3,)]
+
+
 def test_realtime_replay_paces_the_frames():
     recording = dataclasses.replace(make_recording(num_steps=8), dt=0.05)
     predictor = StreamingPredictor(system_for(SYNTHETIC, SMALL_GRU, buffer_size=3), spec_from_data_config(SYNTHETIC))

@@ -10,20 +10,24 @@ A trace records one path through the Python code: branches on sizes (one key ski
 lanes than k, an empty lane set) are fixed in it. So each *regime* of input sizes gets its own trace, made the first
 time one is seen (under a second): sizes up to ``EXACT_SIZES`` (or the module's ``topk``, if larger) count exactly,
 larger ones alike (the models' size branches are "one key", "no lanes" and "fewer lanes than top-k"), and non-tensor
-inputs (ints, absent ``None`` fields) by value. The weights are frozen into each trace: build a new runtime after
-changing them.
+inputs (ints, absent ``None`` fields) by value. The leading dimension is the batch of targets: no branch depends on
+it, so one trace serves every number of targets. A trace holds some 15-20 MB (its TorchScript modules and graphs,
+LAformer nuScenes preset); the ``max_traces`` most recently used are kept. The weights are frozen into each trace:
+build a new runtime after changing them.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import warnings
+from collections import OrderedDict
 from typing import Any, Callable
 
 import torch
 from torch import nn
 
 EXACT_SIZES = 4
+MAX_TRACES = 16
 
 
 def flatten(obj: Any) -> tuple[list[torch.Tensor], Any]:
@@ -60,9 +64,9 @@ def unflatten(spec: Any, tensors: list[torch.Tensor] | tuple[torch.Tensor, ...])
 
 
 def regime(tensors: list[torch.Tensor], spec: Any, exact: int = EXACT_SIZES) -> tuple:
-    """What a trace is specialised to: the input structure and values, dtypes, and sizes (exact up to ``exact``,
-    ``-1`` above)."""
-    sizes = tuple((t.dtype, tuple(s if s <= exact else -1 for s in t.shape)) for t in tensors)
+    """What a trace is specialised to: the input structure and values, dtypes, and the sizes after the leading
+    (batch) one (exact up to ``exact``, ``-1`` above)."""
+    sizes = tuple((t.dtype, t.dim(), tuple(s if s <= exact else -1 for s in t.shape[1:])) for t in tensors)
     return spec, sizes
 
 
@@ -79,18 +83,23 @@ class _Flat(nn.Module):
 
 
 class TracedModule:
-    """``module`` (in eval mode, never trained again) called through frozen TorchScript traces, one per regime."""
+    """``module`` (in eval mode, never trained again) called through frozen TorchScript traces, one per regime (the
+    ``max_traces`` most recently used are kept)."""
 
-    def __init__(self, module: nn.Module):
-        self.module = module
+    def __init__(self, module: nn.Module, max_traces: int = MAX_TRACES):
+        self.module, self.max_traces = module, max_traces
         self.exact = max(EXACT_SIZES, int(getattr(module, "topk", 0)))
-        self.traces: dict[tuple, tuple[Callable, Any]] = {}
+        self.traces: OrderedDict[tuple, tuple[Callable, Any]] = OrderedDict()
 
     def __call__(self, *args: Any) -> Any:
         tensors, spec = flatten(args)
         key = regime(tensors, spec, self.exact)
-        if key not in self.traces:
+        if key in self.traces:
+            self.traces.move_to_end(key)
+        else:
             self.traces[key] = self._trace(tensors, spec)
+            if len(self.traces) > self.max_traces:
+                self.traces.popitem(last=False)
         fn, out_spec = self.traces[key]
         return unflatten(out_spec, fn(*tensors))
 
