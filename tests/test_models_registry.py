@@ -4,12 +4,14 @@ the commands' Hydra path. Its loss is the base class's default (its output score
 
 from __future__ import annotations
 
+import inspect
 import sys
 import textwrap
 
 import pytest
 import torch
 from hydra.core.config_store import ConfigStore
+from hydra.utils import get_class
 from omegaconf import OmegaConf
 
 import retrospect.eval as evaluate
@@ -31,6 +33,7 @@ TINY_PREDICTOR = '''
     from torch import nn
 
     from retrospect.config.bounds import ranged
+    from retrospect.config.options import options_config
     from retrospect.models.base import Prediction, Predictor
     from retrospect.models.layers import check_inputs
 
@@ -48,10 +51,14 @@ TINY_PREDICTOR = '''
 
 
     class Tiny(Predictor):
-        def __init__(self, num_modes: int, future_len: int, history_len: int, spread: float):
+        Config = TinyConfig
+
+        def __init__(self, config=None, /, **options):  # its options are its config's fields, declared once
             super().__init__()
-            self.num_modes, self.future_len, self.history_len = num_modes, future_len, history_len
-            lateral = torch.linspace(-spread, spread, num_modes)[:, None] * torch.arange(1, future_len + 1) / future_len
+            cfg = options_config(TinyConfig, config, options, "model.")
+            num_modes, future_len = self.num_modes, self.future_len = cfg.num_modes, cfg.future_len
+            self.history_len = cfg.history_len
+            lateral = torch.linspace(-cfg.spread, cfg.spread, num_modes)[:, None] * torch.arange(1, future_len + 1) / future_len
             self.offsets = nn.Parameter(torch.stack([torch.zeros_like(lateral), lateral], -1))  # (K, F, 2)
             self.log_scale = nn.Parameter(torch.zeros(()))
             self.logits = nn.Parameter(torch.zeros(num_modes))
@@ -95,6 +102,33 @@ def test_the_predictors_keep_their_schema_names():
     assert {name: module.__name__ for name, module in config_modules("model").items()} == {
         "gru": "retrospect.models.gru_predictor", "laformer": "retrospect.models.laformer",
         "physics": "retrospect.models.physics"}  # fmt: skip
+
+
+@pytest.mark.parametrize("name", ["gru", "laformer", "physics"])
+def test_a_predictor_takes_its_config_and_declares_no_option_itself(name):
+    schema = config_modules("model")[name].CONFIG
+    cls = get_class(schema._target_)
+    assert cls.Config is schema
+    params = list(inspect.signature(cls.__init__).parameters.values())
+    assert [(p.name, p.kind) for p in params] == [("self", inspect.Parameter.POSITIONAL_ONLY),
+                                                  ("config", inspect.Parameter.POSITIONAL_ONLY),
+                                                  ("options", inspect.Parameter.VAR_KEYWORD)]  # fmt: skip
+
+
+def test_config_and_keywords_build_the_same_predictor():
+    from retrospect.models.gru_predictor import GRUPredictor, GRUPredictorConfig
+
+    options = dict(num_modes=3, future_len=6, history_len=4, hidden_dim=8)
+    torch.manual_seed(0)
+    by_keywords = GRUPredictor(**options)
+    torch.manual_seed(0)
+    by_config = GRUPredictor(GRUPredictorConfig(**options))
+    assert by_config.config == by_keywords.config
+    assert all(torch.equal(v, by_config.state_dict()[k]) for k, v in by_keywords.state_dict().items())
+    with pytest.raises(ConfigValueError, match=r"model\.hidden_dimm is not an option of GRUPredictorConfig"):
+        GRUPredictor(**options, hidden_dimm=4)
+    with pytest.raises(ConfigValueError, match=r"model\.num_modes is required"):
+        GRUPredictor(future_len=6, history_len=4)
 
 
 def test_a_new_predictor_is_one_module_and_one_config(tiny_predictor, tmp_path, monkeypatch):

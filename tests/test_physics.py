@@ -125,7 +125,8 @@ def test_kinematic_modes_and_oracle_match_the_devkit_at_2hz(missing):
         np.testing.assert_allclose(got.loc[0].numpy(), expected, atol=2e-3)
         np.testing.assert_allclose(got.aux["state"].speed.item(), kin[6], rtol=1e-4, atol=1e-4)
 
-        cv = PhysicsPredictor(1, future, history, dt, fan=[FanMode()], speed_estimate="backward")(inputs)
+        cv = PhysicsPredictor(num_modes=1, future_len=future, history_len=history, dt=dt, fan=[FanMode()],
+                              speed_estimate="backward")(inputs)
         cv_devkit = devkit.ConstantVelocityHeading(6.0, helper)(token).prediction[0]
         np.testing.assert_allclose(cv.loc[0, 0].numpy(), to_frame(cv_devkit, pose), atol=2e-3)
 
@@ -168,8 +169,8 @@ def test_second_order_speed_is_the_current_speed_under_constant_acceleration():
     xy, heading = straight_track(6.0, 1.5, 20, dt)
     inputs = step_inputs(xy, heading, np.ones(20, bool), current, history, 12)
     now = 6.0 + 1.5 * current * dt
-    second = PhysicsPredictor(1, 12, history, dt, speed_estimate="second_order").state(inputs)
-    backward = PhysicsPredictor(1, 12, history, dt, speed_estimate="backward").state(inputs)
+    second = PhysicsPredictor(num_modes=1, future_len=12, history_len=history, dt=dt, speed_estimate="second_order").state(inputs)
+    backward = PhysicsPredictor(num_modes=1, future_len=12, history_len=history, dt=dt, speed_estimate="backward").state(inputs)
     assert second.speed.item() == pytest.approx(now, abs=1e-4)
     assert backward.speed.item() == pytest.approx(now - 1.5 * dt / 2, abs=1e-4)  # the mean over the last 0.5 s
     assert second.acceleration.item() == pytest.approx(1.5, abs=1e-4)
@@ -183,7 +184,7 @@ def test_a_missing_current_point_extrapolates_from_the_latest_valid_one(estimate
     full = step_inputs(xy, heading, present, current, history, 12)
     present[current] = False
     gap = step_inputs(xy, heading, present, current, history, 12)
-    model = PhysicsPredictor(1, 12, history, dt, speed_estimate=estimate)
+    model = PhysicsPredictor(num_modes=1, future_len=12, history_len=history, dt=dt, speed_estimate=estimate)
     assert gap.agent_history_valid[0, 0, -1].item() is False
     assert int(model.state(gap).lag) == 1
     torch.testing.assert_close(model(gap).loc, model(full).loc, atol=1e-4, rtol=0)
@@ -196,7 +197,7 @@ def test_fan_modes_turn_until_max_turn_and_carry_their_prior():
     inputs = step_inputs(xy, heading, np.ones(20, bool), 4, history, 12)
     fan = [FanMode(weight=3.0), FanMode(speed_factor=0.5, weight=1.0), FanMode(yaw_rate=1.0, weight=1.0),
            FanMode(yaw_rate=-1.0, weight=1.0)]  # fmt: skip
-    pred = PhysicsPredictor(4, 12, history, dt, fan=fan, max_turn=math.pi / 2)(inputs)
+    pred = PhysicsPredictor(num_modes=4, future_len=12, history_len=history, dt=dt, fan=fan, max_turn=math.pi / 2)(inputs)
     loc = pred.loc[0]
     torch.testing.assert_close(pred.probs[0], torch.tensor([0.5, 1 / 6, 1 / 6, 1 / 6]))
     assert torch.allclose(loc[1], loc[0] * 0.5, atol=1e-4)  # half the speed, same line
@@ -206,7 +207,7 @@ def test_fan_modes_turn_until_max_turn_and_carry_their_prior():
     last_move = loc[2, -1] - loc[2, -2]  # the turn has ended at 90 degrees: heading +y at 5 m per step
     torch.testing.assert_close(last_move, torch.tensor([0.0, 5.0]), atol=1e-4, rtol=0)
     # K=3 takes the fan's first three, renormalised
-    first3 = PhysicsPredictor(3, 12, history, dt, fan=fan)(inputs)
+    first3 = PhysicsPredictor(num_modes=3, future_len=12, history_len=history, dt=dt, fan=fan)(inputs)
     torch.testing.assert_close(first3.loc[0], loc[:3])
     torch.testing.assert_close(first3.probs[0], torch.tensor([0.6, 0.2, 0.2]))
 
@@ -215,7 +216,8 @@ def test_follow_yaw_rate_keeps_the_current_turn():
     dt, history = 0.5, 4
     xy, heading = synthetic_track(3, 20, dt)
     inputs = step_inputs(xy, heading, np.ones(20, bool), 4, history, 12)
-    follow = PhysicsPredictor(1, 12, history, dt, fan=[FanMode(follow_yaw_rate=True)], max_turn=1e3)
+    follow = PhysicsPredictor(num_modes=1, future_len=12, history_len=history, dt=dt,
+                              fan=[FanMode(follow_yaw_rate=True)], max_turn=1e3)
     csyr = kinematic(dt, history, 12)(inputs).loc[:, 2:3]  # constant speed + yaw rate
     torch.testing.assert_close(follow(inputs).loc, csyr)
 
@@ -224,12 +226,12 @@ def test_nothing_to_learn_and_forward_ignores_the_future_except_the_oracle():
     xy, heading = synthetic_track(1, 20, 0.5)
     inputs = step_inputs(xy, heading, np.ones(20, bool), 4, 4, 12)
     tampered = StepInputs(**{**inputs.__dict__, "target_future": inputs.target_future + 30.0})
-    fan = PhysicsPredictor(4, 12, 4, 0.5, modes="kinematic")
+    fan = PhysicsPredictor(num_modes=4, future_len=12, history_len=4, dt=0.5, modes="kinematic")
     assert sum(p.numel() for p in fan.parameters()) == 0 and not fan.state_dict()
     torch.testing.assert_close(fan(inputs).loc, fan(tampered).loc)
     losses = fan.loss(fan(inputs), inputs)
     assert torch.isfinite(losses["total"]) and not losses["total"].requires_grad
-    oracle = PhysicsPredictor(1, 12, 4, 0.5, modes="kinematic", oracle=True)
+    oracle = PhysicsPredictor(num_modes=1, future_len=12, history_len=4, dt=0.5, modes="kinematic", oracle=True)
     assert not torch.equal(oracle(inputs).loc, oracle(StepInputs(**{**inputs.__dict__,
                            "target_future": -inputs.target_future})).loc)  # fmt: skip
 
@@ -256,8 +258,9 @@ def test_bad_settings_are_named_errors(kwargs, words):
 
 def test_wrong_history_length_is_a_named_error():
     xy, heading = synthetic_track(0, 20, 0.5)
+    model = PhysicsPredictor(num_modes=1, future_len=12, history_len=6, dt=0.5)
     with pytest.raises(PredictorInputError, match="history_len"):
-        PhysicsPredictor(1, 12, 6, 0.5)(step_inputs(xy, heading, np.ones(20, bool), 4, 4, 12))
+        model(step_inputs(xy, heading, np.ones(20, bool), 4, 4, 12))
 
 
 # -- configs and the closed-loop system -------------------------------------------------------------------------

@@ -6,12 +6,13 @@ and smoke runs fast and serves as a lane-free baseline.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import torch
 from omegaconf import MISSING
 from torch import nn
 
+from retrospect.config.options import options_config
 from retrospect.models.base import Prediction, Predictor, StepInputs
 from retrospect.models.layers import (
     AGENT_POINT_DIM,
@@ -45,32 +46,21 @@ CONFIG = GRUPredictorConfig
 class GRUPredictor(Predictor):
     """Map-free GRU predictor. ``Prediction.aux``: ``embedding`` (N, H) the fused target encoding."""
 
-    def __init__(
-        self,
-        num_modes: int,
-        future_len: int,
-        history_len: int,
-        hidden_dim: int = 32,
-        encoder_layers: int = 1,
-        use_neighbours: bool = True,
-    ) -> None:
+    Config = GRUPredictorConfig
+
+    def __init__(self, config: GRUPredictorConfig | None = None, /, **options: Any) -> None:
+        """From a ``GRUPredictorConfig`` or, as Hydra instantiates ``model``, from its fields."""
         super().__init__()
-        h = hidden_dim
-        self.num_modes, self.future_len, self.history_len, self.hidden_dim = (
-            num_modes,
-            future_len,
-            history_len,
-            h,
-        )
+        cfg = self.config = options_config(GRUPredictorConfig, config, options, "model.")
+        h, num_modes, use_neighbours = cfg.hidden_dim, cfg.num_modes, cfg.use_neighbours
+        self.num_modes, self.future_len, self.history_len, self.hidden_dim = num_modes, cfg.future_len, cfg.history_len, h
         self.use_neighbours = use_neighbours
-        self.target_encoder = PolylineGRUEncoder(
-            AGENT_POINT_DIM, h, num_layers=encoder_layers, second_mlp=False
-        )
+        self.target_encoder = PolylineGRUEncoder(AGENT_POINT_DIM, h, num_layers=cfg.encoder_layers, second_mlp=False)
         self.neighbour_encoder = MLP(AGENT_POINT_DIM + 1, h) if use_neighbours else None
         self.fuse = MLP(2 * h if use_neighbours else h, h)
         self.mode_proj = nn.Sequential(nn.Linear(h, num_modes * h), nn.LayerNorm(num_modes * h), nn.ReLU())
         self.pi = mlp_head(2 * h, h, 1)
-        self.decoder = ModeGRUDecoder(h, future_len)
+        self.decoder = ModeGRUDecoder(h, cfg.future_len)
         self.apply(init_weights)
 
     def neighbour_summary(self, feat: torch.Tensor, inputs: StepInputs) -> torch.Tensor:

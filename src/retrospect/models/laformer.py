@@ -30,12 +30,14 @@ default) builds nothing of it: the parameters and outputs are those of the model
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import torch
 from omegaconf import MISSING
 from torch import nn
 
-from retrospect.config.schema import ranged
+from retrospect.config.bounds import ranged
+from retrospect.config.options import options_config
 from retrospect.losses import laplace as L
 from retrospect.models.base import Prediction, Predictor, StepInputs
 from retrospect.models.layers import (
@@ -131,38 +133,24 @@ class LAformer(Predictor):
     with memory ``memory_entry`` (N, 3H), the state this step leaves for the memory of later steps.
     """
 
-    def __init__(
-        self,
-        num_modes: int,
-        future_len: int,
-        history_len: int,
-        hidden_dim: int = 64,
-        fusion_layers: int = 1,
-        fusion_heads: int = 8,
-        lane_heads: int = 32,
-        topk: int = 2,
-        latent_dim: int = 2,
-        dropout: float = 0.1,
-        attention_dropout: float = 0.0,
-        refine: bool = True,
-        lane_loss_weight: float = 0.9,
-        offset_loss_weight: float = 5.0,
-        heading_loss_weight: float = 2.0,
-        memory: int = 0,
-    ) -> None:
+    Config = LAformerConfig
+
+    def __init__(self, config: LAformerConfig | None = None, /, **options: Any) -> None:
+        """From an ``LAformerConfig`` or, as Hydra instantiates ``model``, from its fields."""
         super().__init__()
-        h = hidden_dim
-        self.num_modes, self.future_len, self.history_len = num_modes, future_len, history_len
-        self.hidden_dim, self.topk, self.latent_dim, self.refine = h, topk, latent_dim, refine
-        self.lane_loss_weight = lane_loss_weight
-        self.offset_loss_weight = offset_loss_weight
-        self.heading_loss_weight = heading_loss_weight
+        cfg = self.config = options_config(LAformerConfig, config, options, "model.")
+        h, num_modes, future_len, latent_dim = cfg.hidden_dim, cfg.num_modes, cfg.future_len, cfg.latent_dim
+        self.num_modes, self.future_len, self.history_len = num_modes, future_len, cfg.history_len
+        self.hidden_dim, self.topk, self.latent_dim, self.refine = h, cfg.topk, latent_dim, cfg.refine
+        self.lane_loss_weight = cfg.lane_loss_weight
+        self.offset_loss_weight = cfg.offset_loss_weight
+        self.heading_loss_weight = cfg.heading_loss_weight
 
         self.agent_encoder = PolylineGRUEncoder(AGENT_POINT_DIM, h, residual=True)
         self.lane_encoder = PolylineGRUEncoder(LANE_VECTOR_DIM, h, residual=False)
-        ad = attention_dropout
-        self.agent_to_lane = MaskedTransformerDecoder(h, fusion_heads, h, fusion_layers, dropout, ad)
-        self.lane_to_agent = MaskedTransformerDecoder(h, fusion_heads, h, fusion_layers, dropout, ad)
+        dropout, ad, fusion_heads, lane_heads = cfg.dropout, cfg.attention_dropout, cfg.fusion_heads, cfg.lane_heads
+        self.agent_to_lane = MaskedTransformerDecoder(h, fusion_heads, h, cfg.fusion_layers, dropout, ad)
+        self.lane_to_agent = MaskedTransformerDecoder(h, fusion_heads, h, cfg.fusion_layers, dropout, ad)
         self.global_graph = GlobalGraphRes(h)
 
         self.lane_attention = MaskedTransformerDecoder(h, lane_heads, h, 1, dropout, ad)
@@ -180,11 +168,11 @@ class LAformer(Predictor):
             else None
         )
         self.decoder = ModeGRUDecoder(h, future_len)
-        self.refinement = TrajectoryRefinement(h, future_len) if refine else None
+        self.refinement = TrajectoryRefinement(h, future_len) if cfg.refine else None
         self.apply(init_weights)
         # built after the rest is initialised: every other parameter comes from the same random draws as without it
-        self.memory_size = memory
-        self.memory = LatentMemory(2 * h, 3 * h, memory) if memory > 0 else None
+        self.memory_size = cfg.memory
+        self.memory = LatentMemory(2 * h, 3 * h, cfg.memory) if cfg.memory > 0 else None
         if self.memory is not None:
             self.memory.apply(init_weights)
             self.memory.zero_output()

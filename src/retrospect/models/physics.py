@@ -38,6 +38,7 @@ from typing import Any, List, Sequence
 import torch
 from omegaconf import MISSING
 
+from retrospect.config.options import options_config
 from retrospect.data.geometry import wrap_angle
 from retrospect.models.base import Prediction, Predictor, StepInputs
 from retrospect.models.layers import PredictorConfigError, check_inputs
@@ -201,37 +202,28 @@ class PhysicsPredictor(Predictor):
     """Kinematic modes of the target's estimated state (module docstring); no parameters.
     ``Prediction.aux``: ``state`` (the ``KinematicState``); with ``oracle``, ``chosen`` (N,) the picked mode."""
 
-    def __init__(
-        self,
-        num_modes: int,
-        future_len: int,
-        history_len: int,
-        dt: float,
-        modes: str = "fan",
-        fan: Sequence[Any] = (FanMode(),),
-        max_turn: float = math.pi / 2,
-        oracle: bool = False,
-        estimation_interval: float = 0.5,
-        max_gap: float = 1.5,
-        speed_estimate: str = "backward",
-        scale: float = 1.0,
-    ) -> None:
+    Config = PhysicsPredictorConfig
+
+    def __init__(self, config: PhysicsPredictorConfig | None = None, /, **options: Any) -> None:
+        """From a ``PhysicsPredictorConfig`` or, as Hydra instantiates ``model``, from its fields."""
         super().__init__()
+        cfg = self.config = options_config(PhysicsPredictorConfig, config, options, "model.")
+        num_modes, dt, modes, oracle = cfg.num_modes, cfg.dt, cfg.modes, cfg.oracle
         if modes not in MODE_SETS:
             raise PredictorConfigError(f"model.modes={modes!r}: expected one of {MODE_SETS}")
-        if speed_estimate not in SPEED_ESTIMATES:
-            raise PredictorConfigError(f"model.speed_estimate={speed_estimate!r}: expected one of {SPEED_ESTIMATES}")
-        if not (dt > 0 and estimation_interval > 0 and scale > 0 and max_turn > 0 and max_gap > 0):
+        if cfg.speed_estimate not in SPEED_ESTIMATES:
+            raise PredictorConfigError(f"model.speed_estimate={cfg.speed_estimate!r}: expected one of {SPEED_ESTIMATES}")
+        if not (dt > 0 and cfg.estimation_interval > 0 and cfg.scale > 0 and cfg.max_turn > 0 and cfg.max_gap > 0):
             raise PredictorConfigError(
-                f"model: dt={dt}, estimation_interval={estimation_interval}, max_gap={max_gap}, scale={scale} and "
-                f"max_turn={max_turn} must all be positive"
+                f"model: dt={dt}, estimation_interval={cfg.estimation_interval}, max_gap={cfg.max_gap}, scale={cfg.scale} "
+                f"and max_turn={cfg.max_turn} must all be positive"
             )
-        self.num_modes, self.future_len, self.history_len, self.dt = num_modes, future_len, history_len, dt
-        self.modes, self.oracle, self.scale, self.max_turn = modes, oracle, scale, max_turn
-        self.speed_estimate = speed_estimate
-        self.interval_steps = max(1, round(estimation_interval / dt))
-        self.max_gap_steps = int(math.floor(max_gap / dt + 1e-6))
-        fan = fan_modes(fan) if modes == "fan" else []
+        self.num_modes, self.future_len, self.history_len, self.dt = num_modes, cfg.future_len, cfg.history_len, dt
+        self.modes, self.oracle, self.scale, self.max_turn = modes, oracle, cfg.scale, cfg.max_turn
+        self.speed_estimate = cfg.speed_estimate
+        self.interval_steps = max(1, round(cfg.estimation_interval / dt))
+        self.max_gap_steps = int(math.floor(cfg.max_gap / dt + 1e-6))
+        fan = fan_modes(cfg.fan) if modes == "fan" else []
         if oracle:
             allowed, what = (1, 1), "model.oracle=true picks one mode"
         elif modes == "kinematic":

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import inspect
 from pathlib import Path
@@ -46,15 +47,21 @@ def load_predictor_weights(predictor: torch.nn.Module, path: str | Path, model_c
 
 
 def with_defaults(model_config: dict) -> dict:
-    """``model_config`` with its class's constructor defaults for the arguments it does not set: a checkpoint written
-    before an option existed (e.g. LAformer's ``memory``, 0 = off) holds the same predictor as a config that sets the
-    option to its default."""
+    """``model_config`` with its class's defaults for the options it does not set: a checkpoint written before an
+    option existed (e.g. LAformer's ``memory``, 0 = off) holds the same predictor as a config that sets the option to
+    its default. The defaults are those of the class's ``Config`` (a predictor built from its config), else of its
+    constructor."""
     module, _, name = str(model_config.get("_target_", "")).rpartition(".")
     try:
-        params = inspect.signature(getattr(importlib.import_module(module), name)).parameters.values()
-    except (KeyError, ImportError, ValueError, TypeError):  # no importable class: compare the configs as they are
+        cls = getattr(importlib.import_module(module), name)
+        schema = getattr(cls, "Config", None)
+        if dataclasses.is_dataclass(schema):
+            defaults = {f.name: f.default for f in dataclasses.fields(schema) if f.default is not dataclasses.MISSING}
+        else:
+            params = inspect.signature(cls).parameters.values()
+            defaults = {p.name: p.default for p in params if p.default is not inspect.Parameter.empty}
+    except (AttributeError, ImportError, ValueError, TypeError):  # no importable class: compare the configs as they are
         return dict(model_config)
-    defaults = {p.name: p.default for p in params if p.default is not inspect.Parameter.empty}
     return {**defaults, **model_config}
 
 
