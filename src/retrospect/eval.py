@@ -147,6 +147,16 @@ def checked_data(cfg: DictConfig, system: ClosedLoopSystem, overrides: list[str]
     return data_cfg
 
 
+def open_checkpoint(cfg: DictConfig, overrides: list[str]) -> tuple[ClosedLoopSystem, dict]:
+    """Where a command that runs a checkpoint frame by frame (stream, submit) starts: its config checked, the seed
+    and ``threads`` set, the checkpoint's system and the data it reads (``checked_data``, resolved)."""
+    validate_config(cfg)
+    L.seed_everything(cfg.seed)
+    torch.set_num_threads(cfg.threads)
+    system = load_system(cfg.ckpt_path)
+    return system, OmegaConf.to_container(checked_data(cfg, system, overrides), resolve=True)
+
+
 def run(cfg: DictConfig, overrides: list[str] | None = None) -> dict:
     validate_config(cfg)
     L.seed_everything(cfg.seed, workers=True)

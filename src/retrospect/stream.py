@@ -14,15 +14,13 @@ import json
 import logging
 from pathlib import Path
 
-import lightning as L
 import torch
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from retrospect.config.schema import register_configs
-from retrospect.config.validation import validate_config
 from retrospect.data.datamodule import data_source
 from retrospect.errors import StreamingConfigError
-from retrospect.eval import checked_data, checkpoint_command, load_system
+from retrospect.eval import checkpoint_command, open_checkpoint
 from retrospect.streaming.animation import AnimationRecorder, render
 from retrospect.streaming.predictor import StreamingPredictor, TargetPolicy, spec_from_data_config
 from retrospect.streaming.replay import replay, source_recordings
@@ -32,11 +30,7 @@ register_configs()
 
 
 def run(cfg: DictConfig, overrides: list[str] | None = None) -> dict:
-    validate_config(cfg)
-    L.seed_everything(cfg.seed)
-    torch.set_num_threads(cfg.threads)
-    system = load_system(cfg.ckpt_path)
-    data = OmegaConf.to_container(checked_data(cfg, system, overrides or []), resolve=True)
+    system, data = open_checkpoint(cfg, overrides or [])
     policy = TargetPolicy(cfg.targets, tuple(str(i) for i in cfg.target_ids), cfg.min_speed)
     predictor = StreamingPredictor(system, spec_from_data_config(data), policy)
 

@@ -19,16 +19,13 @@ import json
 import logging
 from pathlib import Path
 
-import lightning as L
-import torch
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from retrospect.config.schema import register_configs
-from retrospect.config.validation import validate_config
 from retrospect.data.datamodule import data_source
 from retrospect.data.rollout import DiscardCounter, RolloutSpec
 from retrospect.errors import SubmissionError
-from retrospect.eval import checked_data, checkpoint_command, load_system
+from retrospect.eval import checkpoint_command, open_checkpoint
 from retrospect.submission import av1_h5, av2_parquet, nuscenes_json
 from retrospect.submission.benchmarks import benchmark_of, check_timing
 from retrospect.submission.forecasts import forecasts
@@ -45,11 +42,7 @@ def split_size(source, benchmark, split: str) -> int:
 
 
 def run(cfg: DictConfig, overrides: list[str] | None = None) -> dict:
-    validate_config(cfg)
-    L.seed_everything(cfg.seed)
-    torch.set_num_threads(cfg.threads)
-    system = load_system(cfg.ckpt_path)
-    data = OmegaConf.to_container(checked_data(cfg, system, overrides or []), resolve=True)
+    system, data = open_checkpoint(cfg, overrides or [])
     benchmark = benchmark_of(data, cfg.format)
     check_timing(benchmark, data, system.num_modes)
     buffer = (cfg.buffer or benchmark.buffer) if system.head is not None else "none"
