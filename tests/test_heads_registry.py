@@ -4,8 +4,10 @@ its ``CONFIG``."""
 
 from __future__ import annotations
 
+import importlib
 import sys
 import textwrap
+from contextlib import contextmanager
 
 import pytest
 import torch
@@ -13,8 +15,8 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import OmegaConf
 
 import retrospect.eval as evaluate
-import retrospect.heads
 import retrospect.train as train
+from retrospect.config.registry import COMPONENT_PACKAGES
 from retrospect.config.schema import register_configs
 from retrospect.errors import ConfigValueError
 from retrospect.tables import collect, figures
@@ -63,21 +65,51 @@ TINY_RUN = ["experiment=quick", "head=tiny", "B=2", "data.limit_train=16", "data
             "+trainer.enable_model_summary=false", *TINY_SUMO]  # fmt: skip
 
 
+@contextmanager
+def throwaway_component(group: str, name: str, code: str, config: str, tmp_path, monkeypatch):
+    """One module (in a folder added to the group's package path, as if dropped into src/retrospect/<package>/) and
+    one config (conf/<group>/<name>.yaml in a folder on Hydra's search path) -> the search path override; both are
+    gone afterwards."""
+    package = importlib.import_module(COMPONENT_PACKAGES[group])
+    folder = tmp_path / group
+    folder.mkdir()
+    (folder / f"{name}.py").write_text(textwrap.dedent(code))
+    conf = tmp_path / "conf" / group
+    conf.mkdir(parents=True)
+    (conf / f"{name}.yaml").write_text(config)
+    monkeypatch.setattr(package, "__path__", [*package.__path__, str(folder)])
+    register_configs()
+    try:
+        yield f"hydra.searchpath=[file://{tmp_path / 'conf'}]"
+    finally:
+        sys.modules.pop(f"{package.__name__}.{name}", None)
+        ConfigStore.instance().repo["schema"][group].pop(f"{name}.yaml", None)
+
+
 @pytest.fixture
 def tiny_head(tmp_path, monkeypatch):
-    """The one module (in a folder added to the package's path, as if dropped into src/retrospect/heads/) and the
-    one config (conf/head/tiny.yaml in a folder on Hydra's search path) -> the search path override."""
-    package = tmp_path / "heads"
-    package.mkdir()
-    (package / "tiny.py").write_text(textwrap.dedent(TINY_HEAD))
-    conf = tmp_path / "conf" / "head"
-    conf.mkdir(parents=True)
-    (conf / "tiny.yaml").write_text("defaults:\n  - /schema/head/tiny@_here_\n  - _self_\n")
-    monkeypatch.setattr(retrospect.heads, "__path__", [*retrospect.heads.__path__, str(package)])
-    register_configs()
-    yield f"hydra.searchpath=[file://{tmp_path / 'conf'}]"
-    sys.modules.pop("retrospect.heads.tiny", None)
-    ConfigStore.instance().repo["schema"]["head"].pop("tiny.yaml", None)
+    with throwaway_component("head", "tiny", TINY_HEAD, "defaults:\n  - /schema/head/tiny@_here_\n  - _self_\n",
+                             tmp_path, monkeypatch) as override:  # fmt: skip
+        yield override
+
+
+def train_and_evaluate(overrides: list[str], tmp_path, monkeypatch) -> tuple:
+    """Train through ``train.run``, then evaluate the checkpoint alone through ``eval.run`` (the commands' Hydra
+    path, caches under tmp) -> (the trained system, the training record, the evaluation record)."""
+    cfg = compose_train([*overrides, f"paths.cache_dir={tmp_path / 'cache'}"])
+    OmegaConf.set_struct(cfg, False)
+    cfg.paths.output_dir = str(tmp_path / "train")
+    built = []
+    build_system = train.build_system
+    monkeypatch.setattr(train, "build_system", lambda c: built.append(build_system(c)) or built[-1])
+    record = train.run(cfg)
+    ckpt = record["checkpoint"] or str(tmp_path / "train" / "checkpoints" / "last.ckpt")
+    eval_cfg = compose_train([f"ckpt_path={ckpt}", "logger=none", "trainer.enable_progress_bar=false",
+                              f"paths.cache_dir={tmp_path / 'cache'}"], name="eval")  # fmt: skip
+    OmegaConf.set_struct(eval_cfg, False)
+    eval_cfg.paths.output_dir = str(tmp_path / "eval")
+    (tmp_path / "eval").mkdir()  # Hydra makes the run directory of a command
+    return built[0], record, evaluate.run(eval_cfg, [])
 
 
 def test_a_new_head_is_one_module_and_one_config(tiny_head, tmp_path, monkeypatch):
@@ -87,26 +119,10 @@ def test_a_new_head_is_one_module_and_one_config(tiny_head, tmp_path, monkeypatc
     with pytest.raises(ConfigValueError, match="head.init_gain=-1.0"):
         train.validate_config(compose_train(["head=tiny", "head.init_gain=-1", tiny_head]))
 
-    cfg = compose_train([*TINY_RUN, f"paths.cache_dir={tmp_path / 'cache'}", tiny_head])
-    OmegaConf.set_struct(cfg, False)
-    cfg.paths.output_dir = str(tmp_path / "train")
-    built = []
-    build_system = train.build_system
-    monkeypatch.setattr(train, "build_system", lambda c: built.append(build_system(c)) or built[-1])
-    record = train.run(cfg)
-    system = built[0]
-    assert type(system.head).__name__ == "Tiny" and system.head.gain.shape == (cfg.data.future, 1)
+    system, record, evaluated = train_and_evaluate([*TINY_RUN, tiny_head], tmp_path, monkeypatch)
+    assert type(system.head).__name__ == "Tiny" and system.head.gain.shape == (system.future_len, 1)
     assert system.head.gain.abs().sum() > 0  # it trained (its output starts at zero)
-    assert record["head"] == "tiny" and len(record["minADE"]) == cfg.data.steps
-
-    # evaluated from its checkpoint alone
-    ckpt = record["checkpoint"] or str(tmp_path / "train" / "checkpoints" / "last.ckpt")
-    eval_cfg = compose_train([f"ckpt_path={ckpt}", "logger=none", "trainer.enable_progress_bar=false",
-                              f"paths.cache_dir={tmp_path / 'cache'}"], name="eval")  # fmt: skip
-    OmegaConf.set_struct(eval_cfg, False)
-    eval_cfg.paths.output_dir = str(tmp_path / "eval")
-    (tmp_path / "eval").mkdir()  # Hydra makes the run directory of a command
-    evaluated = evaluate.run(eval_cfg, [])
+    assert record["head"] == "tiny" and len(record["minADE"]) == system.hparams.num_steps
     assert evaluated["head"] == "tiny"
     torch.testing.assert_close(torch.tensor(evaluated["minADE"]), torch.tensor(record["minADE"]))
 

@@ -4,24 +4,17 @@ the commands' Hydra path. Its loss is the base class's default (its output score
 
 from __future__ import annotations
 
-import inspect
-import sys
-import textwrap
-
 import pytest
 import torch
-from hydra.core.config_store import ConfigStore
 from hydra.utils import get_class
-from omegaconf import OmegaConf
 
-import retrospect.eval as evaluate
-import retrospect.models
 import retrospect.train as train
 from retrospect.config.registry import config_modules
-from retrospect.config.schema import register_configs
 from retrospect.errors import ConfigValueError
 from test_config import compose_train
+from test_heads_registry import throwaway_component, train_and_evaluate
 from test_resume import TINY_SUMO
+from test_sources_config import takes_its_config
 
 TINY_PREDICTOR = '''
     """A throwaway predictor: the target's current velocity carried on, plus learned offsets per mode."""
@@ -78,23 +71,22 @@ TINY_RUN = ["experiment=quick", "model=tiny", "head=ret_c", "B=2", "K=3", "data.
             "~callbacks.model_summary", "+trainer.enable_model_summary=false", *TINY_SUMO]  # fmt: skip
 
 
+TINY_CONFIG = """defaults:
+  - /schema/model/tiny@_here_
+  - _self_
+
+_target_: retrospect.models.tiny.Tiny
+num_modes: ${K}
+future_len: ${data.future}
+history_len: ${data.history}
+spread: 2.0
+"""
+
+
 @pytest.fixture
 def tiny_predictor(tmp_path, monkeypatch):
-    """The one module (in a folder added to the package's path, as if dropped into src/retrospect/models/) and the
-    one config (conf/model/tiny.yaml in a folder on Hydra's search path) -> the search path override."""
-    package = tmp_path / "models"
-    package.mkdir()
-    (package / "tiny.py").write_text(textwrap.dedent(TINY_PREDICTOR))
-    conf = tmp_path / "conf" / "model"
-    conf.mkdir(parents=True)
-    (conf / "tiny.yaml").write_text("defaults:\n  - /schema/model/tiny@_here_\n  - _self_\n\n_target_: "
-                                    "retrospect.models.tiny.Tiny\nnum_modes: ${K}\nfuture_len: ${data.future}\n"
-                                    "history_len: ${data.history}\nspread: 2.0\n")  # fmt: skip
-    monkeypatch.setattr(retrospect.models, "__path__", [*retrospect.models.__path__, str(package)])
-    register_configs()
-    yield f"hydra.searchpath=[file://{tmp_path / 'conf'}]"
-    sys.modules.pop("retrospect.models.tiny", None)
-    ConfigStore.instance().repo["schema"]["model"].pop("tiny.yaml", None)
+    with throwaway_component("model", "tiny", TINY_PREDICTOR, TINY_CONFIG, tmp_path, monkeypatch) as override:
+        yield override
 
 
 def test_the_predictors_keep_their_schema_names():
@@ -109,10 +101,7 @@ def test_a_predictor_takes_its_config_and_declares_no_option_itself(name):
     schema = config_modules("model")[name].CONFIG
     cls = get_class(schema._target_)
     assert cls.Config is schema
-    params = list(inspect.signature(cls.__init__).parameters.values())
-    assert [(p.name, p.kind) for p in params] == [("self", inspect.Parameter.POSITIONAL_ONLY),
-                                                  ("config", inspect.Parameter.POSITIONAL_ONLY),
-                                                  ("options", inspect.Parameter.VAR_KEYWORD)]  # fmt: skip
+    assert takes_its_config(cls)
 
 
 def test_config_and_keywords_build_the_same_predictor():
@@ -138,26 +127,10 @@ def test_a_new_predictor_is_one_module_and_one_config(tiny_predictor, tmp_path, 
     with pytest.raises(ConfigValueError, match="model.spread=-1.0"):
         train.validate_config(compose_train(["model=tiny", "model.spread=-1", tiny_predictor]))
 
-    cfg = compose_train([*TINY_RUN, f"paths.cache_dir={tmp_path / 'cache'}", tiny_predictor])
-    OmegaConf.set_struct(cfg, False)
-    cfg.paths.output_dir = str(tmp_path / "train")
-    built = []
-    build_system = train.build_system
-    monkeypatch.setattr(train, "build_system", lambda c: built.append(build_system(c)) or built[-1])
-    record = train.run(cfg)
-    system = built[0]
+    system, record, evaluated = train_and_evaluate([*TINY_RUN, tiny_predictor], tmp_path, monkeypatch)
     assert type(system.predictor).__name__ == "Tiny" and system.num_modes == 3  # the head is built with its K, T_f
-    assert system.head.out.weight.shape[0] == 2 * cfg.data.future
+    assert system.head.out.weight.shape[0] == 2 * system.future_len
     assert system.predictor.log_scale.item() != 0.0  # it trained, on the default loss
-    assert record["model"] == "Tiny" and record["K"] == 3 and len(record["minADE"]) == cfg.data.steps
-
-    # evaluated from its checkpoint alone
-    ckpt = record["checkpoint"] or str(tmp_path / "train" / "checkpoints" / "last.ckpt")
-    eval_cfg = compose_train([f"ckpt_path={ckpt}", "logger=none", "trainer.enable_progress_bar=false",
-                              f"paths.cache_dir={tmp_path / 'cache'}"], name="eval")  # fmt: skip
-    OmegaConf.set_struct(eval_cfg, False)
-    eval_cfg.paths.output_dir = str(tmp_path / "eval")
-    (tmp_path / "eval").mkdir()  # Hydra makes the run directory of a command
-    evaluated = evaluate.run(eval_cfg, [])
+    assert record["model"] == "Tiny" and record["K"] == 3 and len(record["minADE"]) == system.hparams.num_steps
     assert evaluated["model"] == "Tiny" and evaluated["head"] == "ret_c"
     torch.testing.assert_close(torch.tensor(evaluated["minADE"]), torch.tensor(record["minADE"]))

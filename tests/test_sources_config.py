@@ -21,6 +21,14 @@ SOURCES = {"sumo": SumoSource, "interaction": InteractionSource, "argoverse1": A
            "argoverse2": Argoverse2Source, "nuscenes": NuScenesSource, "scenarionet": ScenarioNetSource}  # fmt: skip
 
 
+def takes_its_config(cls) -> bool:
+    """Whether ``cls`` is built from its config alone: ``__init__(self, config=None, /, **options)``."""
+    params = list(inspect.signature(cls.__init__).parameters.values())
+    return [(p.name, p.kind) for p in params] == [("self", inspect.Parameter.POSITIONAL_ONLY),
+                                                  ("config", inspect.Parameter.POSITIONAL_ONLY),
+                                                  ("options", inspect.Parameter.VAR_KEYWORD)]  # fmt: skip
+
+
 def test_every_source_module_is_found():
     """Each module (or package) of retrospect.data.sources with a CONFIG is schema/source/<its name>; no other is."""
     assert sorted(config_modules("source")) == sorted(SOURCES)
@@ -30,10 +38,7 @@ def test_every_source_module_is_found():
 def test_a_source_takes_its_config_and_declares_no_option_itself(name):
     cls = SOURCES[name]
     assert cls.Config is config_modules("source")[name].CONFIG  # the schema Hydra checks
-    params = list(inspect.signature(cls.__init__).parameters.values())
-    assert [(p.name, p.kind) for p in params] == [("self", inspect.Parameter.POSITIONAL_ONLY),
-                                                  ("config", inspect.Parameter.POSITIONAL_ONLY),
-                                                  ("options", inspect.Parameter.VAR_KEYWORD)]  # fmt: skip
+    assert takes_its_config(cls)
 
 
 def test_config_and_keywords_build_the_same_source():
