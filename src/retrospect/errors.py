@@ -131,3 +131,8 @@ class StreamingConfigError(RetrospectError, ValueError):
 class SubmissionError(RetrospectError, ValueError):
     """A benchmark submission cannot be written as asked: the checkpoint's timing, modes or data do not fit the
     benchmark's format, an id cannot be read from a sample, or a written file does not read back."""
+
+
+class OfficialCodeError(RetrospectError, RuntimeError):
+    """``benchmarks/predictor_speed.py --official-src``: the path is not the ``src/`` of a checkout of the official
+    LAformer, or its code does not import or build."""
