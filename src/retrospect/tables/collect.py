@@ -127,9 +127,20 @@ def recovery_note(head: str, runs: list[dict], base: list[dict], reference: list
             f"{d_head:+.3f} m: it avoids {100 * (1 - d_head / d_base):.0f} % of the degradation.")  # fmt: skip
 
 
-def curve_table(title: str, recs: list[dict]) -> str:
+def physics_rows(refs: list[dict], columns: int, at: int = 1, repeat: bool = False) -> list[str]:
+    """The physics references as the first rows of a table of ``columns`` columns: the label, then the final-step
+    minADE in column ``at`` (``repeat``: in every value column, for tables whose columns the reference ignores)."""
+    rows = []
+    for r in refs:
+        value = f"{r['minADE'][-1]:.3f}"
+        cells = [value if repeat or i == at else "-" for i in range(1, columns)]
+        rows.append(f"| physics: {figures.physics_label(r)} | " + " | ".join(cells) + " |")
+    return rows
+
+
+def curve_table(title: str, recs: list[dict], refs: list[dict]) -> str:
     lines = [f"### {title}", "", "| seed | epochs | best val minADE (final step) | last epoch's change | "
-             "val minADE by epoch |", "|---|---|---|---|---|"]  # fmt: skip
+             "val minADE by epoch |", "|---|---|---|---|---|", *physics_rows(refs, 5, at=2)]  # fmt: skip
     for r in sorted(recs, key=lambda r: r.get("seed", 0)):
         curve = figures.read_curve(r)
         if curve is None:
@@ -142,12 +153,13 @@ def curve_table(title: str, recs: list[dict]) -> str:
                               "stops once 3 epochs in a row miss the best by 0.01 m).", ""])  # fmt: skip
 
 
-def budget_table(title: str, recs: list[dict]) -> str:
+def budget_table(title: str, recs: list[dict], refs: list[dict]) -> str:
     """Rows: the predictor's training epochs; columns: baseline and each head, with the relative gain."""
     heads = sorted({r["head"] for r in recs if r["head"] != "none"}, key=figures.head_rank)
     rows = figures.budget_rows(recs)
-    header = "| predictor epochs | baseline | " + " | ".join(f"{head_label(h)} | gain" for h in heads) + " |"
-    lines = [f"### {title}", "", header, "|---|---|" + "---|---|" * len(heads)]
+    columns = ["predictor epochs", "baseline", *(c for h in heads for c in (head_label(h), "gain"))]
+    lines = [f"### {title}", "", "| " + " | ".join(columns) + " |", "|" + "---|" * len(columns),
+             *physics_rows(refs, len(columns))]  # fmt: skip
     for epochs, row in rows.items():
         base = row.get("none")
         cells = []
@@ -155,16 +167,16 @@ def budget_table(title: str, recs: list[dict]) -> str:
             v = row.get(h)
             cells += [f"{v:.3f}" if v is not None else "-",
                       f"{100 * (v / base - 1):+.1f} %" if v is not None and base else "-"]  # fmt: skip
-        lines.append(f"| {epochs} | {base:.3f} | " + " | ".join(cells) + " |" if base else f"| {epochs} | - | "
-                     + " | ".join(cells) + " |")  # fmt: skip
+        lines.append("| " + " | ".join([str(epochs), f"{base:.3f}" if base else "-", *cells]) + " |")
     return "\n".join(lines + ["", "Final-step val minADE of the baseline after that many epochs and of each head trained "
                               "on that checkpoint, frozen (two-stage); the last row is the converged baseline.", ""])  # fmt: skip
 
 
-def buffer_table(title: str, recs: list[dict]) -> str:
+def buffer_table(title: str, recs: list[dict], refs: list[dict]) -> str:
     heads = sorted({r["head"] for r in recs if r["head"] != "none"}, key=figures.head_rank)
     sizes = sorted({r["B"] for r in recs if r["head"] != "none"})
-    lines = [f"### {title}", "", "| model | " + " | ".join(f"B={b}" for b in sizes) + " |", "|---|" + "---|" * len(sizes)]
+    lines = [f"### {title}", "", "| model | " + " | ".join(f"B={b}" for b in sizes) + " |", "|---|" + "---|" * len(sizes),
+             *physics_rows(refs, len(sizes) + 1, repeat=True)]  # fmt: skip
     for h in heads:
         row = {b: _pm([r["minADE"][-1] for r in recs if r["head"] == h and r["B"] == b] or [float("nan")]) for b in sizes}
         lines.append(f"| {head_label(h)} | " + " | ".join(row[b] if row[b] != "nan" else "-" for b in sizes) + " |")
@@ -196,15 +208,15 @@ def collect_tables(results_dir: Path, sweeps: dict | None = None, caption: str =
         if kind == "physics":
             parts.append(main_table(title, recs, recs))
         elif kind == "curve":
-            parts.append(curve_table(title, recs))
+            parts.append(curve_table(title, recs, _refs(physics, recs)))
             figures.plot_curves(recs, _refs(physics, recs), fig_dir / f"{d}_curve.png", title)
         elif kind == "budget":
             seed0 = [r for r in borrowed if r.get("seed", 0) == min(x.get("seed", 0) for x in borrowed)]
-            parts.append(budget_table(title, recs + seed0))
+            parts.append(budget_table(title, recs + seed0, _refs(physics, recs)))
             figures.plot_budget(recs + seed0, _refs(physics, recs), fig_dir / f"{d}.png", title)
         elif kind == "buffer":
             full = recs + [r for r in borrowed if r["head"] != "none" and r["B"] not in {x["B"] for x in recs}]
-            parts.append(buffer_table(title, full))
+            parts.append(buffer_table(title, full, _refs(physics, recs)))
             figures.plot_buffer(full, [r for r in borrowed if r["head"] == "none"], fig_dir / f"{d}.png", title)
         else:
             shown = recs + [r for r in borrowed if is_baseline(r) and not any(is_baseline(x) for x in recs)]
