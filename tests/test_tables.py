@@ -144,7 +144,7 @@ def test_every_table_kind_with_seeds_intervals_and_physics_rows(tmp_path):
     assert "| 1 | 3.000 |" in budget and "| 9 |" in budget and "-50.0 %" in budget
     assert "| Ret-C | 1.900 |" in text.split("### Buffer")[1]
     # and the physics reference first in the curve, budget and buffer tables too (a value in each of its columns)
-    for table, row in (("Converged", "| - | 4.900 | - | - |"), ("Budget", "| 4.900 | - | - | - | - |"), ("Buffer", "| 4.900 |")):
+    for table, row in (("Converged", "| - | 4.900 | - | - |"), ("Budget", "| 4.900 | - | - | - | - |"), ("Buffer", "| 4.900 | 4.900 |")):
         lines = text.split(f"### {table}")[1].split("###")[0].splitlines()
         below_header = lines[next(i for i, line in enumerate(lines) if line.startswith("|---")) + 1]
         assert below_header == f"| physics: constant_velocity (K=5) {row}", table
