@@ -486,6 +486,13 @@ def test_the_command_names_what_is_wrong(sumo_runs, tmp_path):
         stream.run(composed(f"ckpt_path={sumo_runs['gru']}", "recording=5"))
     with pytest.raises(StreamingConfigError, match="targets=ids needs target_ids"):
         stream.run(composed(f"ckpt_path={sumo_runs['gru']}", "targets=ids"))
+    with pytest.raises(ConfigValueError, match="runtime='jit'"):
+        validate_config(composed("ckpt_path=x.ckpt", "runtime=jit"))
+    # the compiled runtime from the command line: the same targets predicted at the same frames as eager
+    eager, traced = (stream.run(composed(f"ckpt_path={sumo_runs['gru']}", "max_frames=12", "threads=1", f"runtime={r}"))
+                     for r in ("eager", "torchscript"))  # fmt: skip
+    assert (eager["runtime"], traced["runtime"]) == ("eager", "torchscript")
+    assert traced["predictions"] == eager["predictions"] > 0 and traced["state_after"] == eager["state_after"]
 
 
 def test_the_still_frame_is_drawn_or_named(tmp_path):

@@ -32,7 +32,7 @@ register_configs()
 def run(cfg: DictConfig, overrides: list[str] | None = None) -> dict:
     system, data = open_checkpoint(cfg, overrides or [])
     policy = TargetPolicy(cfg.targets, tuple(str(i) for i in cfg.target_ids), cfg.min_speed)
-    predictor = StreamingPredictor(system, spec_from_data_config(data), policy)
+    predictor = StreamingPredictor(system, spec_from_data_config(data), policy, cfg.runtime)
 
     source = data_source(data["source"], data["dt"])
     recording = next(itertools.islice(source_recordings(source, cfg.split, data.get("seed", 0)), cfg.recording, None), None)
@@ -49,7 +49,7 @@ def run(cfg: DictConfig, overrides: list[str] | None = None) -> dict:
     summary = {
         "recording": recording.source_id, "checkpoint": str(cfg.ckpt_path), "head": system.head_name,
         "dataset": data["name"], "dt": recording.dt, "realtime": cfg.realtime, "threads": torch.get_num_threads(),
-        "targets": cfg.targets, **stats.summary(), "state_after": predictor.state_size(),
+        "runtime": cfg.runtime, "targets": cfg.targets, **stats.summary(), "state_after": predictor.state_size(),
     }  # fmt: skip
     if recorder is not None and recorder.snapshots:
         files = render(recorder.snapshots, recording.lanes, recording.dt, anim.path, anim.fps, anim.dpi, anim.focus,

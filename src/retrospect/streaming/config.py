@@ -40,6 +40,8 @@ class StreamRootConfig:
     target_ids: list = field(default_factory=list)  # targets=ids: these agent ids
     min_speed: float = ranged(1.0, ge=0)  # targets=moving_vehicles: m/s a vehicle must reach once
     threads: int = ranged(2, ge=1)  # torch intra-op threads
+    # eager modules, or the predictor and head as frozen TorchScript traces (streaming/runtime.py: faster per step)
+    runtime: str = ranged("eager", choices=("eager", "torchscript"))
     use_training_data_config: bool = True  # the checkpoint's data config, command-line data.* on top
     animation: StreamAnimationConfig = field(default_factory=StreamAnimationConfig)
     paths: PathsConfig = field(default_factory=PathsConfig)
