@@ -3,13 +3,17 @@
 from __future__ import annotations
 
 import dataclasses
+import inspect
 
 import pytest
 import torch
+from hydra.utils import get_class
 
-from retrospect.heads.base import build_head
+from retrospect.config.registry import config_modules
+from retrospect.errors import ConfigValueError
+from retrospect.heads.base import SYSTEM_SHAPES, build_head
 from retrospect.heads.buffer import ENTRY_FEATURES, ErrorBuffer, measured_mask
-from retrospect.heads.ret_c import RetCConfig
+from retrospect.heads.ret_c import RetC, RetCConfig
 from retrospect.heads.ret_s import RetSConfig
 
 S, R, K, F, B = 3, 6, 5, 12, 4
@@ -19,6 +23,34 @@ def both_heads(**options) -> tuple:
     """Ret-S and Ret-C as the system builds them: from their configs, with the shapes it owns."""
     return tuple(build_head(dataclasses.asdict(config(**options)), future_len=F, buffer_size=B, num_modes=K)
                  for config in (RetSConfig, RetCConfig))  # fmt: skip
+
+
+def takes_its_config(cls) -> bool:
+    """Whether a head is built from its config and the system's shapes alone:
+    ``__init__(self, config=None, /, *, <some of SYSTEM_SHAPES>, **options)``."""
+    params = list(inspect.signature(cls.__init__).parameters.values())
+    kinds = [(p.name, p.kind) for p in params]
+    shapes = kinds[2:-1]
+    return (kinds[:2] == [("self", inspect.Parameter.POSITIONAL_ONLY), ("config", inspect.Parameter.POSITIONAL_ONLY)]
+            and kinds[-1] == ("options", inspect.Parameter.VAR_KEYWORD)
+            and all(name in SYSTEM_SHAPES and kind == inspect.Parameter.KEYWORD_ONLY for name, kind in shapes))  # fmt: skip
+
+
+@pytest.mark.parametrize("name", sorted(n for n, module in config_modules("head").items() if module.CONFIG._target_))
+def test_a_head_takes_its_config_and_declares_no_option_itself(name):
+    schema = config_modules("head")[name].CONFIG  # the schema Hydra checks, the one the head is built from
+    assert get_class(schema._target_).Config is schema and takes_its_config(get_class(schema._target_))
+
+
+def test_config_and_keywords_build_the_same_head():
+    torch.manual_seed(0)
+    by_keywords = RetC(future_len=F, dim=16, num_layers=2)
+    torch.manual_seed(0)
+    by_config = RetC(RetCConfig(dim=16, num_layers=2), future_len=F)
+    assert by_config.config == by_keywords.config
+    assert all(torch.equal(v, by_config.state_dict()[k]) for k, v in by_keywords.state_dict().items())
+    with pytest.raises(ConfigValueError, match=r"head\.dimm is not an option of RetCConfig"):
+        build_head({"_target_": "retrospect.heads.ret_c.RetC", "dimm": 16}, future_len=F)
 
 
 def random_transforms(s: int, r: int) -> torch.Tensor:

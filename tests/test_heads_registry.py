@@ -21,6 +21,7 @@ from retrospect.config.schema import register_configs
 from retrospect.errors import ConfigValueError
 from retrospect.tables import collect, figures
 from test_config import compose_train
+from test_heads import takes_its_config
 from test_resume import TINY_SUMO
 
 TINY_HEAD = '''
@@ -33,6 +34,7 @@ TINY_HEAD = '''
     from torch import nn
 
     from retrospect.config.bounds import ranged
+    from retrospect.config.options import options_config
     from retrospect.heads.base import RetrospectionHead
 
 
@@ -49,9 +51,12 @@ TINY_HEAD = '''
 
 
     class Tiny(RetrospectionHead):
-        def __init__(self, future_len: int, init_gain: float):  # of the system's shapes, T_f alone
+        Config = TinyConfig
+
+        def __init__(self, config=None, /, *, future_len: int, **options):  # of the system's shapes, T_f alone
             super().__init__()
-            self.gain = nn.Parameter(torch.full((future_len, 1), init_gain))
+            cfg = self.config = options_config(TinyConfig, config, options, "head.")
+            self.gain = nn.Parameter(torch.full((future_len, 1), cfg.init_gain))
 
         def forward(self, loc, view):
             err = torch.stack([view.feature("err_x"), view.feature("err_y")], -1)  # (S, B, F, 2)
@@ -121,6 +126,7 @@ def test_a_new_head_is_one_module_and_one_config(tiny_head, tmp_path, monkeypatc
 
     system, record, evaluated = train_and_evaluate([*TINY_RUN, tiny_head], tmp_path, monkeypatch)
     assert type(system.head).__name__ == "Tiny" and system.head.gain.shape == (system.future_len, 1)
+    assert takes_its_config(type(system.head))  # its option declared once, in TinyConfig
     assert system.head.gain.abs().sum() > 0  # it trained (its output starts at zero)
     assert record["head"] == "tiny" and len(record["minADE"]) == system.hparams.num_steps
     assert evaluated["head"] == "tiny"

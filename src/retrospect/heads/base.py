@@ -80,7 +80,9 @@ class ErrorTokenizer(nn.Module):
 
 class RetrospectionHead(nn.Module):
     """``forward(loc (S, K, F, 2), view) -> offsets (S, K, F, 2)`` added to the prediction. The constructor takes
-    the head's options (its ``CONFIG``) and, by name, those of ``SYSTEM_SHAPES`` it needs."""
+    its config, ``__init__(self, config=None, /, *, <shapes>, **options)`` with ``config/options.py``'s
+    ``options_config`` (so its options are declared once, as fields of its ``CONFIG``), and, as keywords, those of
+    ``SYSTEM_SHAPES`` it needs."""
 
     def forward(self, loc: torch.Tensor, view: BufferView) -> torch.Tensor:  # pragma: no cover - interface
         raise NotImplementedError

@@ -9,11 +9,12 @@ only apply a per-mode function of that mode's own trajectory (a refinement), nev
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import torch
 from torch import nn
 
+from retrospect.config.options import options_config
 from retrospect.heads.base import AttentionHeadConfig, ErrorTokenizer, RetrospectionHead, sinusoidal_encoding
 from retrospect.heads.buffer import BufferView
 
@@ -46,8 +47,14 @@ class CrossAttentionBlock(nn.Module):
 
 
 class RetC(RetrospectionHead):
-    def __init__(self, future_len: int, dim: int, num_heads: int, num_layers: int, dropout: float):
+    Config = RetCConfig
+
+    def __init__(self, config: RetCConfig | None = None, /, *, future_len: int, **options: Any):
+        """The options from a ``RetCConfig`` or, as ``build_head`` instantiates it, from its fields; T_f from the
+        system."""
         super().__init__()
+        cfg = self.config = options_config(RetCConfig, config, options, "head.")
+        dim, num_heads, num_layers, dropout = cfg.dim, cfg.num_heads, cfg.num_layers, cfg.dropout
         self.tokenizer = ErrorTokenizer(future_len, dim)
         self.query = nn.Sequential(nn.Linear(future_len * 2, dim), nn.ReLU(), nn.Linear(dim, dim), nn.LayerNorm(dim))
         self.blocks = nn.ModuleList(CrossAttentionBlock(dim, num_heads, dropout) for _ in range(num_layers))

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import torch
 from torch import nn
 
+from retrospect.config.options import options_config
 from retrospect.heads.base import AttentionHeadConfig, ErrorTokenizer, RetrospectionHead
 from retrospect.heads.buffer import BufferView
 
@@ -25,8 +26,14 @@ CONFIG = RetSConfig
 
 
 class RetS(RetrospectionHead):
-    def __init__(self, future_len: int, buffer_size: int, dim: int, num_heads: int, num_layers: int, dropout: float):
+    Config = RetSConfig
+
+    def __init__(self, config: RetSConfig | None = None, /, *, future_len: int, buffer_size: int, **options: Any):
+        """The options from a ``RetSConfig`` or, as ``build_head`` instantiates it, from its fields; T_f and B from
+        the system."""
         super().__init__()
+        cfg = self.config = options_config(RetSConfig, config, options, "head.")
+        dim, num_heads, num_layers, dropout = cfg.dim, cfg.num_heads, cfg.num_layers, cfg.dropout
         self.tokenizer = ErrorTokenizer(future_len, dim)
         layer = nn.TransformerEncoderLayer(dim, num_heads, 2 * dim, dropout, batch_first=True, norm_first=True)
         self.encoder = nn.TransformerEncoder(layer, num_layers, enable_nested_tensor=False)
