@@ -39,7 +39,7 @@ test: setup ## run the test suite
 tensorboard: setup ## serve TensorBoard over every run and sweep in outputs/
 	$(VENV)/bin/tensorboard --logdir outputs/ --bind_all
 
-reproduce-tables: setup ## every table and figure: PROFILE=quick (<= 45 min) | full (the README's, hours) | paper (GPU)
+reproduce-tables: setup ## every table and figure: PROFILE=quick (target <= 45 min) | full (the README's, hours) | paper (GPU)
 	$(PY) -m retrospect.tables profile=$(PROFILE) $(ARGS)
 
 benchmark: setup ## predictor speed and closed-loop/open-loop cost ratio on this machine

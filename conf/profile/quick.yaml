@@ -1,4 +1,4 @@
-# Every table and figure of the full profile in <= 45 minutes on 2 cores: small slices of the data, few epochs,
+# Every table and figure of the full profile aimed at <= 45 minutes on 2 cores (not yet timed on an idle machine): small slices of the data, few epochs,
 # one seed. The numbers show the pipeline works, not the method's gain (the caption of tables.md says so).
 name: quick
 caption: "Profile `quick`: small budgets (400 training / 400 validation scenarios, few epochs, one seed); these numbers check the pipeline, they do not measure the method."
