@@ -12,20 +12,20 @@ import torch
 from omegaconf import OmegaConf
 
 import retrospect.train as train
-from conftest import make_recording, shared_path
+from conftest import make_recording
 from retrospect.data.rollout import DiscardCounter
 from retrospect.streaming.predictor import StreamingPredictor, spec_from_data_config
 from retrospect.streaming.state import Frame
 from retrospect.systems.closed_loop import ClosedLoopSystem
-from test_config import CONF, compose_train
+from test_config import compose_train
 from test_streaming import (
-    INTERACTION_FILE,
     SMALL_LAFORMER,
     SYNTHETIC,
     TINY_BUDGET,
     TINY_SUMO,
     TOLERANCE,
     first_windows,
+    interaction_setup,
     live_run,
     long_drive,
     offline_world,
@@ -98,15 +98,7 @@ def test_sumo_replay_with_memory_matches_the_offline_evaluation(head, tmp_path_f
 
 
 def test_interaction_replay_with_memory_matches_the_offline_rollouts():
-    from retrospect.data.sources.interaction import InteractionSource
-
-    root = shared_path("interaction")
-    source = InteractionSource(root=str(root / "recorded_trackfiles"), map_dir=str(root / "maps"),
-                               files=[INTERACTION_FILE], val_fraction=0.0)  # fmt: skip
-    data = OmegaConf.to_container(OmegaConf.load(CONF / "data" / "interaction.yaml"))
-    data = {k: v for k, v in data.items() if k not in ("defaults", "source", "cache_dir")}
-    laformer = OmegaConf.to_container(OmegaConf.load(CONF / "model" / "laformer_nuscenes.yaml"))
-    laformer = {k: v for k, v in laformer.items() if k != "defaults" and not str(v).startswith("${")}
+    source, data, laformer = interaction_setup()
     system = awake(system_for(data, {**laformer, "memory": MEMORY}))
     predictor = StreamingPredictor(system, spec_from_data_config(data))
     spec = predictor.spec

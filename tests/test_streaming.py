@@ -215,8 +215,9 @@ def system_for(data: dict, model: dict, buffer_size: int = 6, num_modes: int = 6
     return system.eval()
 
 
-@pytest.mark.parametrize("runtime", ["eager", "torchscript"])
-def test_interaction_replay_matches_the_offline_rollouts(runtime):
+def interaction_setup():
+    """One shared INTERACTION recording file as a source (all of it in train), the rollout options of
+    ``data=interaction`` and the LAformer nuScenes preset's options (skips without the shared data)."""
     from retrospect.data.sources.interaction import InteractionSource
 
     root = shared_path("interaction")
@@ -226,6 +227,12 @@ def test_interaction_replay_matches_the_offline_rollouts(runtime):
     data = {k: v for k, v in data.items() if k not in ("defaults", "source", "cache_dir")}
     laformer = OmegaConf.to_container(OmegaConf.load(CONF / "model" / "laformer_nuscenes.yaml"))
     laformer = {k: v for k, v in laformer.items() if k != "defaults" and not str(v).startswith("${")}
+    return source, data, laformer
+
+
+@pytest.mark.parametrize("runtime", ["eager", "torchscript"])
+def test_interaction_replay_matches_the_offline_rollouts(runtime):
+    source, data, laformer = interaction_setup()
     system = system_for(data, laformer)
     predictor = StreamingPredictor(system, spec_from_data_config(data), runtime=runtime)
     spec = predictor.spec
