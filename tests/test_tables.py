@@ -124,8 +124,11 @@ def test_every_table_kind_with_seeds_intervals_and_physics_rows(tmp_path):
                   per_scenario=base * 0.8, predictor_epochs=9)  # fmt: skip
         write_run(tmp_path, "main", f"head=ret_s,seed={seed}", "ret_s", base.mean(0).tolist(), seed=seed,
                   per_scenario=base + zero_mean_noise(base.shape, seed), predictor_epochs=9)  # fmt: skip
-    write_run(tmp_path, "budget", "epochs=001,head=none,seed=0", "none", [3.0, 3.0, 3.0], predictor_epochs=1)
-    write_run(tmp_path, "budget", "epochs=001,head=ret_c,seed=0", "ret_c", [2.0, 2.0, 1.5], predictor_epochs=1)
+    rung = scenario_errors(3.0, 7)
+    write_run(tmp_path, "budget", "epochs=001,head=none,seed=0", "none", [3.0, 3.0, 3.0], predictor_epochs=1,
+              per_scenario=rung)  # fmt: skip
+    write_run(tmp_path, "budget", "epochs=001,head=ret_c,seed=0", "ret_c", [2.0, 2.0, 1.5], predictor_epochs=1,
+              per_scenario=rung * 0.5)  # fmt: skip
     write_run(tmp_path, "buffer", "B=1,head=ret_c,seed=0", "ret_c", [1.9, 1.9, 1.9], b=1)
     write_run(tmp_path, "ood", "seed=0", "none", [2.5, 2.5, 2.6], agent_dropout=0.1)
     write_run(tmp_path, "ood", "head=ret_c,seed=0", "ret_c", [2.0, 1.8, 1.7], agent_dropout=0.1)
@@ -142,9 +145,13 @@ def test_every_table_kind_with_seeds_intervals_and_physics_rows(tmp_path):
     # budget rows by predictor epochs, the converged seed-0 point borrowed from converge/main
     budget = text.split("### Budget")[1].split("###")[0]
     assert "| 1 | 3.000 |" in budget and "| 9 |" in budget and "-50.0 %" in budget
+    # each head's paired interval against its own rung's baseline (half its error on every scenario)
+    rung_row = next(line for line in budget.splitlines() if line.startswith("| 1 |"))
+    half = -0.5 * rung[:, -1].mean()
+    assert f"| -50.0 % | {half:+.3f} [" in rung_row and "contains 0" not in rung_row
     assert "| Ret-C | 1.900 |" in text.split("### Buffer")[1]
     # and the physics reference first in the curve, budget and buffer tables too (a value in each of its columns)
-    for table, row in (("Converged", "| - | 4.900 | - | - |"), ("Budget", "| 4.900 | - | - | - | - |"), ("Buffer", "| 4.900 | 4.900 |")):
+    for table, row in (("Converged", "| - | 4.900 | - | - |"), ("Budget", "| 4.900 | - | - | - | - | - | - |"), ("Buffer", "| 4.900 | 4.900 |")):
         lines = text.split(f"### {table}")[1].split("###")[0].splitlines()
         below_header = lines[next(i for i, line in enumerate(lines) if line.startswith("|---")) + 1]
         assert below_header == f"| physics: constant_velocity (K=5) {row}", table

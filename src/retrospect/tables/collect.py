@@ -75,6 +75,16 @@ def seed_pairs(runs: list[dict], base: list[dict]) -> list[tuple[Path, Path]]:
     return [(Path(r["run_dir"]), Path((by_seed.get(r.get("seed")) or base[0])["run_dir"])) for r in runs]
 
 
+def difference_cell(runs: list[dict], base: list[dict]) -> str:
+    """The paired bootstrap 95 % interval of the runs' final-step minADE difference to their baseline (same seeds,
+    same validation scenarios); empty where the per-scenario files are missing."""
+    diff = paired_differences(seed_pairs(runs, base))
+    if diff is None:
+        return ""
+    iv = bootstrap_interval(diff)
+    return f"{iv.mean:+.3f} [{iv.low:+.3f}, {iv.high:+.3f}]" + (" (contains 0)" if iv.contains_zero else "")
+
+
 def main_table(title: str, recs: list[dict], pool: list[dict], reference: list[dict] | None = None) -> str:
     """One row per configuration, physics references first; ``reference``: the in-distribution runs (OOD tables)."""
     lines = [f"### {title}", "",
@@ -88,10 +98,7 @@ def main_table(title: str, recs: list[dict], pool: list[dict], reference: list[d
         if base and not is_baseline(runs[0]):
             rel = f"{100 * (mean_std([r['minADE'][-1] for r in runs])[0] / base_steps[-1] - 1):+.1f} %"
             ratios = " / ".join(f"{a / c:.2f}" for a, c in zip(_steps(runs), base_steps))
-            diff = paired_differences(seed_pairs(runs, base))
-            if diff is not None:
-                iv = bootstrap_interval(diff)
-                ci = f"{iv.mean:+.3f} [{iv.low:+.3f}, {iv.high:+.3f}]" + (" (contains 0)" if iv.contains_zero else "")
+            ci = difference_cell(runs, base)
         label = f"physics: {figures.physics_label(runs[0])}" if physics else run_label(head, memory)
         final = {m: _pm([r[m][-1] for r in runs]) for m in ("minADE", "minFDE", "MR")}
         per_step = " / ".join(f"{v:.3f}" for v in _steps(runs))
@@ -157,16 +164,22 @@ def budget_table(title: str, recs: list[dict], refs: list[dict]) -> str:
     """Rows: the predictor's training epochs; columns: baseline and each head, with the relative gain."""
     heads = sorted({r["head"] for r in recs if r["head"] != "none"}, key=figures.head_rank)
     rows = figures.budget_rows(recs)
-    columns = ["predictor epochs", "baseline", *(c for h in heads for c in (head_label(h), "gain"))]
+    columns = ["predictor epochs", "baseline", *(c for h in heads for c in (head_label(h), "gain", "difference, 95 % CI (m)"))]
     lines = [f"### {title}", "", "| " + " | ".join(columns) + " |", "|" + "---|" * len(columns),
              *physics_rows(refs, len(columns))]  # fmt: skip
+    runs_at = defaultdict(list)  # (predictor epochs, head) -> runs
+    for r in recs:
+        if r.get("predictor_epochs"):
+            runs_at[int(r["predictor_epochs"]), r["head"]].append(r)
     for epochs, row in rows.items():
         base = row.get("none")
         cells = []
         for h in heads:
             v = row.get(h)
+            paired = v is not None and base and runs_at[epochs, "none"]
             cells += [f"{v:.3f}" if v is not None else "-",
-                      f"{100 * (v / base - 1):+.1f} %" if v is not None and base else "-"]  # fmt: skip
+                      f"{100 * (v / base - 1):+.1f} %" if v is not None and base else "-",
+                      (difference_cell(runs_at[epochs, h], runs_at[epochs, "none"]) or "-") if paired else "-"]  # fmt: skip
         lines.append("| " + " | ".join([str(epochs), f"{base:.3f}" if base else "-", *cells]) + " |")
     return "\n".join(lines + ["", "Final-step val minADE of the baseline after that many epochs and of each head trained "
                               "on that checkpoint, frozen (two-stage); the last row is the converged baseline.", ""])  # fmt: skip
