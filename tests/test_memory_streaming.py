@@ -24,10 +24,10 @@ from test_streaming import (
     TINY_BUDGET,
     TINY_SUMO,
     TOLERANCE,
+    drive_and_measure,
     first_windows,
     interaction_setup,
     live_run,
-    long_drive,
     offline_world,
     one_thread,  # noqa: F401 - its autouse fixture (one torch thread) applies here too
     replay_windows,
@@ -126,11 +126,7 @@ def test_memory_stays_bounded_and_leaves_with_its_target():
     data = {**SYNTHETIC, "stride": 10}
     system = system_for(data, {**SMALL_LAFORMER, "memory": MEMORY}, buffer_size=2)
     predictor = StreamingPredictor(system, spec_from_data_config(data))
-    sizes, predicted = [], 0
-    for frame in long_drive(3_000):
-        predicted += len(predictor.step(frame))
-        if frame.index % 250 == 249:
-            sizes.append(predictor.state_size())
+    sizes, predicted = drive_and_measure(predictor, 3_000, every=250)
     assert predicted > 800
     assert all(s["memory"] <= MEMORY * s["targets"] for s in sizes)
     assert max(s["targets"] for s in sizes) <= 40 and max(s["memory"] for s in sizes) > 2 * MEMORY

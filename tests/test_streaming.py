@@ -407,14 +407,20 @@ def long_drive(frames: int, seed: int = 0):
                     np.full(n, int(AgentType.VEHICLE)), np.tile([[4.5, 1.9]], (n, 1)))  # fmt: skip
 
 
+def drive_and_measure(predictor: StreamingPredictor, frames: int, every: int) -> tuple[list[dict], int]:
+    """Streams a long drive; -> (the predictor's state size after every ``every`` frames, predictions made)."""
+    sizes, predicted = [], 0
+    for frame in long_drive(frames):
+        predicted += len(predictor.step(frame))
+        if frame.index % every == every - 1:
+            sizes.append(predictor.state_size())
+    return sizes, predicted
+
+
 def test_a_long_drive_keeps_the_state_bounded():
     data = {**SYNTHETIC, "stride": 10}
     predictor = StreamingPredictor(system_for(data, SMALL_GRU, buffer_size=3), spec_from_data_config(data))
-    sizes, predicted = [], 0
-    for frame in long_drive(10_000):
-        predicted += len(predictor.step(frame))
-        if frame.index % 500 == 499:
-            sizes.append(predictor.state_size())
+    sizes, predicted = drive_and_measure(predictor, 10_000, every=500)
     assert predicted > 3_000
     later = sizes[2:]
     assert len({s["capacity"] for s in later}) == 1, "the slot arrays kept growing"

@@ -10,7 +10,6 @@ one with the command line's ``data.*`` overrides on top, or another data set wit
 from __future__ import annotations
 
 import itertools
-import json
 import logging
 from pathlib import Path
 
@@ -24,6 +23,7 @@ from retrospect.eval import checkpoint_command, open_checkpoint
 from retrospect.streaming.animation import AnimationRecorder, render
 from retrospect.streaming.predictor import StreamingPredictor, TargetPolicy, spec_from_data_config
 from retrospect.streaming.replay import replay, source_recordings
+from retrospect.utils.run_info import write_summary
 
 log = logging.getLogger("retrospect.stream")
 register_configs()
@@ -55,10 +55,7 @@ def run(cfg: DictConfig, overrides: list[str] | None = None) -> dict:
         files = render(recorder.snapshots, recording.lanes, recording.dt, anim.path, anim.fps, anim.dpi, anim.focus,
                        anim.radius, anim.still, anim.still_frame)  # fmt: skip
         summary["animation"] = [str(f) for f in files]
-    out = Path(cfg.paths.output_dir) / "stream.json"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(summary, indent=2))
-    print(json.dumps(summary, indent=2))
+    write_summary(Path(cfg.paths.output_dir) / "stream.json", summary)
     print(f"run directory: {cfg.paths.output_dir}")
     return summary
 

@@ -15,7 +15,6 @@ challenge allows 2 s of history).
 from __future__ import annotations
 
 import dataclasses
-import json
 import logging
 from pathlib import Path
 
@@ -30,6 +29,7 @@ from retrospect.submission import av1_h5, av2_parquet, nuscenes_json
 from retrospect.submission.benchmarks import benchmark_of, check_timing
 from retrospect.submission.forecasts import forecasts
 from retrospect.submission.samples import submission_rollouts
+from retrospect.utils.run_info import write_summary
 
 log = logging.getLogger("retrospect.submit")
 register_configs()
@@ -69,13 +69,11 @@ def run(cfg: DictConfig, overrides: list[str] | None = None) -> dict:
         "buffer": buffer, "rollout_steps": spec.steps, "predicted_step": "last", "written": written,
         "split_size": expected, "missing": max(expected - written, 0), "discards": dict(discards),
     }  # fmt: skip
-    summary_path = out.with_name(f"{out.stem}_summary.json")
-    summary_path.write_text(json.dumps(summary, indent=2))
     if summary["missing"]:
         log.warning("%d of %d %s of split '%s' have no prediction (discarded: %s): the benchmark expects all",
                     summary["missing"], expected, "tokens" if benchmark.name == "nuscenes" else "scenarios",
                     cfg.split, discards.report())  # fmt: skip
-    print(json.dumps(summary, indent=2))
+    write_summary(out.with_name(f"{out.stem}_summary.json"), summary)
     print(f"submission: {out}")
     return summary
 

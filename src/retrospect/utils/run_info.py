@@ -31,6 +31,16 @@ def package_versions() -> dict[str, str]:
     return versions
 
 
+def write_summary(path: str | Path, summary: dict) -> Path:
+    """A command's summary as pretty JSON at ``path``, also printed (stream.json, the submission summary)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    text = json.dumps(summary, indent=2)
+    path.write_text(text)
+    print(text)
+    return path
+
+
 def write_metrics_json(path: str | Path, results: dict) -> Path:
     """Write ``results`` plus provenance to ``path`` (pretty JSON) and return the path."""
     path = Path(path)
