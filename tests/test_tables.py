@@ -162,6 +162,22 @@ def test_every_table_kind_with_seeds_intervals_and_physics_rows(tmp_path):
     assert all((tmp_path / "figures" / f).stat().st_size > 5000 for f in figures)
 
 
+def test_memory_table_says_what_memory_adds_to_the_head(tmp_path):
+    base = scenario_errors(2.0, 0)
+    variants = {("none", 0): base, ("none", 6): base * 0.9, ("ret_c", 0): base * 0.8, ("ret_c", 6): base * 0.6}
+    for (head, memory), errors in variants.items():
+        write_run(tmp_path, "memory", f"head={head},model.memory={memory},seed=0", head, errors.mean(0).tolist(),
+                  memory=memory, per_scenario=errors)  # fmt: skip
+    sweeps = {"memory": {"train": [], "title": "Memory"}}
+    table = collect_tables(tmp_path, sweeps).read_text().split("### Memory")[1]
+    rows = [line.split(" |")[0] for line in table.splitlines() if line.startswith("| ")][1:]
+    assert rows == ["| baseline (no retrospection)", "| memory (M=6)", "| Ret-C", "| Ret-C + memory (M=6)"]
+    # Ret-C + memory against Ret-C alone (not only against the baseline): 0.6 vs 0.8 of the baseline's errors
+    note = next(line for line in table.splitlines() if "what memory adds" in line)
+    assert note.startswith("Ret-C + memory (M=6) against Ret-C alone") and "contains 0" not in note
+    assert f"{-0.2 * base[:, -1].mean():+.3f} [" in note
+
+
 def test_collect_without_runs_says_what_to_do(tmp_path):
     with pytest.raises(FileNotFoundError, match="stage=run"):
         collect_tables(tmp_path)

@@ -106,6 +106,8 @@ def main_table(title: str, recs: list[dict], pool: list[dict], reference: list[d
                      f"{ci} | {final['minFDE']} | {final['MR']} | {per_step} | {ratios} |")  # fmt: skip
         if reference is not None and not physics:
             notes.append(recovery_note(head, runs, base, reference))
+        if memory and head != "none" and not physics:
+            notes.append(memory_note(head, memory, runs, recs))
     first = next((r for r in recs if not r.get("physics")), recs[0])
     conv = first.get("metric_conventions", {})
     dropout = f"{first.get('agent_dropout', 0.0)} ({first.get('agent_dropout_select', 'random')})"
@@ -116,6 +118,17 @@ def main_table(title: str, recs: list[dict], pool: list[dict], reference: list[d
               + f"; metric conventions {conv}. Mean ± std over seeds; the interval is a paired bootstrap (2,000 "
               "resamples of the validation scenarios) of the final-step minADE difference to the baseline."]  # fmt: skip
     return "\n".join(lines + [n for n in notes if n] + [""])
+
+
+def memory_note(head: str, memory: int, runs: list[dict], recs: list[dict]) -> str:
+    """What memory adds on top of a head: the paired difference to the same head without memory (same seeds)."""
+    alone = [r for r in recs if r["head"] == head and not r.get("memory") and r["B"] == runs[0]["B"]
+             and r.get("model") == runs[0].get("model")]
+    cell = difference_cell(runs, alone) if alone else ""
+    if not cell:
+        return ""
+    return (f"\n{run_label(head, memory)} against {head_label(head)} alone (what memory adds to retrospection), "
+            f"final-step minADE difference, 95 % CI: {cell} m.")  # fmt: skip
 
 
 def recovery_note(head: str, runs: list[dict], base: list[dict], reference: list[dict]) -> str:
