@@ -19,7 +19,7 @@ defaults:
 stage: all  # run | collect | all
 out_dir: ${paths.root}/outputs/tables/${profile.name}
 results_dir: ${paths.root}/results/${profile.name}
-parallel: 1  # jobs at once (the cores are split between them: each gets cores / parallel threads)
+parallel: ${profile.parallel}  # jobs at once (the cores are split between them: each gets cores / parallel threads)
 
 sweeps:
   # ---- SUMO, nuScenes-like (2 Hz, R=7, K=5), LAformer nuScenes preset (paper Table I) ----

@@ -151,6 +151,7 @@ class ProfileConfig:
     common: list = field(default_factory=list)  # overrides appended to every training job
     overrides: dict = field(default_factory=dict)  # sweep name -> overrides appended to its training jobs
     sweeps: dict = field(default_factory=dict)  # sweep name -> keys replacing those of conf/tables.yaml's sweep
+    parallel: int = 1  # jobs of a sweep at once: small jobs share the cores better than one job uses two threads
 
 
 @dataclass
