@@ -5,6 +5,7 @@
 #   of: <sweep>      train: the frozen predictor is that sweep's head=none run of the same seed (two stages);
 #                    eval: evaluate every finished run of that sweep (a list: of those sweeps)
 #   rungs: [epochs]  with of: the predictor after each of these epochs (the baseline's checkpoints/ladder/)
+#   from_epoch: N    with of: every job starts from the predictor after N epochs (frozen or warm start: the experiment says)
 #   seeds: all       every seed of the profile (default: its first seed only)
 #   table: main | curve | budget | buffer | physics; title; baseline_from: sweeps whose head=none runs a table
 #   without its own baseline compares with; reference: the in-distribution sweeps of an OOD table
@@ -147,6 +148,15 @@ sweeps:
   memory:
     train: ["experiment=sumo_converge", "head=none,ret_c", "model.memory=0,6"]
     title: "SUMO, one stage: baseline, memory, Ret-C, Ret-C + memory (model.memory=6)"
+  memory_warm:
+    train: ["experiment=sumo_memory_warm", "head=none,ret_c", "model.memory=0,6"]
+    of: converge
+    from_epoch: 9
+    title: "SUMO, on a trained predictor: all four start from the baseline after 9 epochs and fine-tune the same budget"
+  blank_memory_warm:
+    eval: ["eval.blank_buffer=true"]
+    of: memory_warm
+    title: "Diagnostic: the warm-started SUMO memory sweep with the error buffer hidden (memory stays)"
   blank_memory:
     eval: ["eval.blank_buffer=true"]
     of: memory

@@ -102,7 +102,7 @@ def old_checkpoint(path: Path, model: LAformer, model_config: dict) -> Path:
 
 def test_checkpoints_and_baselines_written_before_the_option_still_load(inputs, tmp_path):
     """A checkpoint with an old hyperparameter dict (its model config has no ``memory``) loads and predicts the same;
-    as a two-stage baseline it fits a config with ``memory: 0`` (the composed default), not one with memory on."""
+    as a baseline it fits a config with ``memory: 0`` (the composed default) and warm-starts one with memory on."""
     model = laformer(0, seed=5)
     path = old_checkpoint(tmp_path / "old.ckpt", model, dict(SMALL))
     loaded = ClosedLoopSystem.load_from_checkpoint(str(path), map_location="cpu")
@@ -111,8 +111,15 @@ def test_checkpoints_and_baselines_written_before_the_option_still_load(inputs, 
     baseline = laformer(0)
     load_predictor_weights(baseline, path, {**SMALL, "memory": 0})
     assert torch.equal(loc(baseline, inputs), loc(model, inputs))
+    # a predictor with memory warm-starts from it: the memory fresh (zero output), so the same predictions
+    warm = laformer(3, seed=9)
+    load_predictor_weights(warm, path, {**SMALL, "memory": 3})
+    assert torch.equal(loc(warm, inputs), loc(model, inputs))
+    assert all(torch.equal(v, model.state_dict()[k]) for k, v in warm.state_dict().items() if not k.startswith("memory."))
+    # the other way round (a checkpoint with memory into a predictor without) is a different predictor
+    with_memory = old_checkpoint(tmp_path / "memory.ckpt", warm, {**SMALL, "memory": 3})
     with pytest.raises(PredictorCheckpointError, match=r"model keys \['memory'\] differ"):
-        load_predictor_weights(laformer(3), path, {**SMALL, "memory": 3})
+        load_predictor_weights(laformer(0), with_memory, {**SMALL, "memory": 0})
 
 
 # ---------------------------------------------------------------------------------------------------- memory on
@@ -183,11 +190,16 @@ def test_the_memory_table_compares_every_variant_with_the_plain_baseline(tmp_pat
     from test_tables import scenario_errors, write_run
 
     runs = {("none", 0): 1.00, ("none", 6): 0.95, ("ret_c", 0): 0.90, ("ret_c", 6): 0.85}
+    errors = {run: scenario_errors(ade, seed=run[1]) for run, ade in runs.items()}
     for (head, memory), ade in runs.items():
         write_run(tmp_path, "memory", f"head={head},model.memory={memory},seed=0", head, [ade + 0.2, ade + 0.1, ade],
-                  memory=memory, per_scenario=scenario_errors(ade, seed=memory))  # fmt: skip
+                  memory=memory, per_scenario=errors[head, memory])  # fmt: skip
     text = collect_tables(tmp_path, {"memory": {"train": [], "title": "Memory"}}).read_text()
     rows = [line.split(" | ") for line in text.splitlines() if line.startswith("| ") and "minADE" not in line]
     assert [r[0] for r in rows] == ["| baseline (no retrospection)", "| memory (M=6)", "| Ret-C", "| Ret-C + memory (M=6)"]
     assert [r[5] for r in rows] == ["", "-5.0 %", "-10.0 %", "-15.0 %"]  # each against the plain baseline
+    # and Ret-C + memory against Ret-C alone: what memory adds to retrospection (paired over the scenarios)
+    note = next(line for line in text.splitlines() if "what memory adds" in line)
+    added = (errors["ret_c", 6][:, -1] - errors["ret_c", 0][:, -1]).mean()
+    assert note.startswith("Ret-C + memory (M=6) against Ret-C alone") and f"{added:+.3f} [" in note
     assert (tmp_path / "figures" / "memory_per_step.png").stat().st_size > 5_000

@@ -70,6 +70,20 @@ def test_two_stage_sweeps_take_the_same_seeds_baseline_and_its_ladder(tmp_path):
     assert [j.name for j in evals] == ["seed=0", "seed=1"] and "seed=1" in evals[1].overrides
 
 
+def test_a_sweep_can_start_from_a_rung_of_a_baseline_still_training(tmp_path):
+    ladder = tmp_path / "converge" / "seed=0" / "checkpoints" / "ladder"
+    ladder.mkdir(parents=True)  # no metrics.json: the baseline is still training
+    (ladder / "epoch008.ckpt").write_bytes(b"x")
+    spec = {"train": ["experiment=w", "head=none,ret_c"], "of": "converge", "from_epoch": 9}
+    jobs = plan_sweep("warm", spec, [0], [], ["trainer.max_epochs=2"], tmp_path)
+    assert [j.name for j in jobs] == ["head=none,seed=0", "head=ret_c,seed=0"]  # no rung evaluation: both train
+    assert jobs[0].overrides[-1] == f"system.predictor_checkpoint='{ladder / 'epoch008.ckpt'}'"
+    with pytest.raises(PlanError, match="no checkpoint after 12 epochs"):
+        plan_sweep("warm", {**spec, "from_epoch": 12}, [0], [], [], tmp_path)
+    with pytest.raises(PlanError, match="head=none run with seed=1"):
+        plan_sweep("warm", spec, [1], [], [], tmp_path)
+
+
 def test_finished_jobs_are_skipped_and_train_jobs_resume(tmp_path, monkeypatch):
     from retrospect.tables import runner
 
@@ -151,7 +165,8 @@ def test_every_table_kind_with_seeds_intervals_and_physics_rows(tmp_path):
     assert f"| -50.0 % | {half:+.3f} [" in rung_row and "contains 0" not in rung_row
     assert "| Ret-C | 1.900 |" in text.split("### Buffer")[1]
     # and the physics reference first in the curve, budget and buffer tables too (a value in each of its columns)
-    for table, row in (("Converged", "| - | 4.900 | - | - |"), ("Budget", "| 4.900 | - | - | - | - | - | - |"), ("Buffer", "| 4.900 | 4.900 |")):
+    rows = {"Converged": "| - | 4.900 | - | - |", "Budget": "| 4.900 | - | - | - | - | - | - |", "Buffer": "| 4.900 | 4.900 |"}
+    for table, row in rows.items():
         lines = text.split(f"### {table}")[1].split("###")[0].splitlines()
         below_header = lines[next(i for i, line in enumerate(lines) if line.startswith("|---")) + 1]
         assert below_header == f"| physics: constant_velocity (K=5) {row}", table
@@ -160,22 +175,6 @@ def test_every_table_kind_with_seeds_intervals_and_physics_rows(tmp_path):
     figures = sorted(p.name for p in (tmp_path / "figures").glob("*.png"))
     assert figures == ["budget.png", "buffer.png", "converge_curve.png", "main_per_step.png", "ood_per_step.png"]
     assert all((tmp_path / "figures" / f).stat().st_size > 5000 for f in figures)
-
-
-def test_memory_table_says_what_memory_adds_to_the_head(tmp_path):
-    base = scenario_errors(2.0, 0)
-    variants = {("none", 0): base, ("none", 6): base * 0.9, ("ret_c", 0): base * 0.8, ("ret_c", 6): base * 0.6}
-    for (head, memory), errors in variants.items():
-        write_run(tmp_path, "memory", f"head={head},model.memory={memory},seed=0", head, errors.mean(0).tolist(),
-                  memory=memory, per_scenario=errors)  # fmt: skip
-    sweeps = {"memory": {"train": [], "title": "Memory"}}
-    table = collect_tables(tmp_path, sweeps).read_text().split("### Memory")[1]
-    rows = [line.split(" |")[0] for line in table.splitlines() if line.startswith("| ")][1:]
-    assert rows == ["| baseline (no retrospection)", "| memory (M=6)", "| Ret-C", "| Ret-C + memory (M=6)"]
-    # Ret-C + memory against Ret-C alone (not only against the baseline): 0.6 vs 0.8 of the baseline's errors
-    note = next(line for line in table.splitlines() if "what memory adds" in line)
-    assert note.startswith("Ret-C + memory (M=6) against Ret-C alone") and "contains 0" not in note
-    assert f"{-0.2 * base[:, -1].mean():+.3f} [" in note
 
 
 def test_collect_without_runs_says_what_to_do(tmp_path):

@@ -1,13 +1,14 @@
 # The README's numbers: every experiment at its recipe's budget, three training seeds for the main table.
 # Hours on 2 cores: run it in the background; a rerun skips finished runs and resumes interrupted ones.
 name: full
-caption: "Profile `full`: every recipe at its own budget (conf/experiment/), except the latent-memory sweeps: all four variants of a data set at one fixed budget (SUMO: the first 3,000 training scenarios, 2 epochs; INTERACTION: all training windows, 2 epochs), the same for each."
+caption: "Profile `full`: every recipe at its own budget (conf/experiment/), except the latent-memory sweeps: all four variants of a data set at one fixed budget (SUMO: the first 3,000 training scenarios, 2 epochs; INTERACTION: all training windows, 2 epochs; SUMO warm-started from the baseline's epoch-9 checkpoint: 2,000 scenarios, 2 epochs), the same for each."
 seeds: [0, 1, 2]
 experiments: [physics, converge, main, blank, budget, buffer, one_stage, physics_retro, ood, ood_nearest, ood_all, ood_leader,
               converge_dense, dense, ood_dense, ood_leader_dense, physics_av, converge_av, argoverse, blank_av, physics_interaction, converge_interaction, interaction,
-              blank_interaction, memory, blank_memory, memory_interaction, blank_memory_interaction]
+              blank_interaction, memory, blank_memory, memory_warm, blank_memory_warm, memory_interaction, blank_memory_interaction]
 common: []
 overrides:
   # Four one-stage trainings per data set: a fixed budget, the same for all four, so the comparison fits a session.
   memory: ["trainer.max_epochs=2", "data.limit_train=3000"]
+  memory_warm: ["data.limit_train=2000"]  # 2 epochs (the experiment's) from the converge run's epoch-9 checkpoint
   memory_interaction: ["trainer.max_epochs=2"]

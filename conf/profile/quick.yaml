@@ -6,7 +6,7 @@ seeds: [0]
 parallel: 2  # two single-thread jobs at once on 2 cores (the jobs are small: start-up and data loading weigh)
 experiments: [physics, converge, main, blank, budget, buffer, one_stage, physics_retro, ood, ood_nearest, ood_all, ood_leader,
               converge_dense, dense, ood_dense, ood_leader_dense, physics_av, converge_av, argoverse, blank_av, physics_interaction, converge_interaction, interaction,
-              blank_interaction, memory, blank_memory, memory_interaction, blank_memory_interaction]
+              blank_interaction, memory, blank_memory, memory_warm, blank_memory_warm, memory_interaction, blank_memory_interaction]
 common: ["data.limit_train=400", "data.limit_val=400"]
 overrides:
   converge: ["trainer.max_epochs=4"]
@@ -23,3 +23,6 @@ overrides:
   interaction: ["trainer.max_epochs=4"]
   memory: ["trainer.max_epochs=2", "data.limit_train=200"]  # validation on the 400 of the blank-buffer evaluation
   memory_interaction: ["trainer.max_epochs=2", "data.limit_train=200"]
+  memory_warm: ["trainer.max_epochs=1", "data.limit_train=200"]
+sweeps:
+  memory_warm: {from_epoch: 2}  # the quick converge run trains 4 epochs

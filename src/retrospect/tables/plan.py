@@ -8,6 +8,9 @@ A sweep is a mapping (``conf/tables.yaml`` documents the keys):
   with the same seed (two-stage recipe); an ``eval`` sweep evaluates every finished run of those sweeps;
 * ``rungs: [epochs]`` (with ``of``): the predictor is that run's checkpoint after each number of epochs (its
   ``checkpoints/ladder/``), and each rung's baseline is evaluated too;
+* ``from_epoch: N`` (with ``of``): every job starts from that run's checkpoint after N epochs (its ladder, written
+  while it trains, so the run need not have finished) as ``system.predictor_checkpoint``; the experiment decides
+  whether that predictor stays frozen or warm-starts training;
 * ``seeds: all`` runs every seed of the profile (default: the first only); ``into``: the directory (default: name).
 
 Job names are the swept overrides (``head=ret_c,seed=0``; ``epochs=4,...`` on a rung), so a job's directory is
@@ -25,7 +28,7 @@ from omegaconf import DictConfig, ListConfig, OmegaConf
 
 from retrospect.errors import RetrospectError
 
-SWEEP_KEYS = {"train", "eval", "of", "rungs", "seeds", "into", "table", "title", "baseline_from", "reference"}
+SWEEP_KEYS = {"train", "eval", "of", "rungs", "from_epoch", "seeds", "into", "table", "title", "baseline_from", "reference"}
 
 
 class PlanError(RetrospectError, KeyError):
@@ -107,6 +110,18 @@ def baseline_run(out_dir: Path, sweeps: list[str], seed: int) -> Path:
     return runs[0]
 
 
+def ladder_run(out_dir: Path, sweeps: list[str], seed: int) -> Path:
+    """The ``head=none`` run with this seed whose ladder checkpoints a sweep reads: the finished one, else the one
+    still training (its directory named by the seed alone, as a sweep without swept keys names it)."""
+    try:
+        return baseline_run(out_dir, sweeps, seed)
+    except PlanError:
+        training = [d for s in sweeps if ((d := out_dir / s / f"seed={seed}") / "checkpoints" / "ladder").is_dir()]
+        if len(training) != 1:
+            raise
+        return training[0]
+
+
 def ladder_checkpoint(run_dir: Path, epochs: int) -> Path | None:
     """The checkpoint after ``epochs`` epochs (ModelCheckpoint names epochs from 0), None if the run stopped before."""
     path = run_dir / "checkpoints" / "ladder" / f"epoch{epochs - 1:03d}.ckpt"
@@ -142,6 +157,15 @@ def plan_sweep(name: str, spec, seeds: list[int], common: list[str], budget: lis
                 overrides = [*point, f"seed={seed}", *common] + (budget if kind == "train" else [])
                 if not of:
                     jobs.append(Job(kind, into, job_name(point, swept, seed), overrides))
+                    continue
+                if "from_epoch" in spec:
+                    base = ladder_run(out_dir, of, seed)
+                    ckpt = ladder_checkpoint(base, int(spec["from_epoch"]))
+                    if ckpt is None:
+                        raise PlanError(f"sweep '{name}': {base} has no checkpoint after {spec['from_epoch']} epochs "
+                                        f"(checkpoints/ladder/) yet; let it train that far first")  # fmt: skip
+                    jobs.append(Job(kind, into, job_name(point, swept, seed),
+                                    [*overrides, f"system.predictor_checkpoint='{ckpt}'"]))  # fmt: skip
                     continue
                 base = baseline_run(out_dir, of, seed)
                 if "rungs" not in spec:

@@ -5,11 +5,14 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import inspect
+import logging
 from pathlib import Path
 
 import torch
 
 from retrospect.errors import RetrospectError
+
+log = logging.getLogger(__name__)
 
 
 class PredictorCheckpointError(RetrospectError):
@@ -20,7 +23,8 @@ def load_predictor_weights(predictor: torch.nn.Module, path: str | Path, model_c
     """Copy the ``predictor.*`` weights of a trained run's checkpoint into ``predictor``.
 
     The checkpoint's model config must equal ``model_config`` (same class and sizes), so a mismatch is reported by
-    what differs rather than as a tensor-shape error deep in ``load_state_dict``.
+    what differs rather than as a tensor-shape error deep in ``load_state_dict``. The one difference allowed: a
+    predictor without latent memory warm-starts the same predictor with it (``model.memory`` > 0).
     """
     path = Path(path)
     if not path.is_file():
@@ -32,8 +36,11 @@ def load_predictor_weights(predictor: torch.nn.Module, path: str | Path, model_c
     stored = (ckpt.get("hyper_parameters") or {}).get("model")
     if stored is not None:
         stored, model_config = with_defaults(stored), with_defaults(model_config)
-    if stored is not None and stored != model_config:
-        diff = sorted(k for k in set(stored) | set(model_config) if stored.get(k) != model_config.get(k))
+    diff = sorted(k for k in set(stored or {}) | set(model_config) if (stored or {}).get(k) != model_config.get(k))
+    # a predictor without latent memory warm-starts the same predictor with memory: the memory starts fresh, and
+    # as its output layer starts at zero the warm-started predictor predicts exactly what the checkpoint did
+    warm_memory = stored is not None and diff == ["memory"] and not stored.get("memory")
+    if stored is not None and diff and not warm_memory:
         raise PredictorCheckpointError(
             f"{path} holds a different predictor: model keys {diff} differ "
             f"(checkpoint {[stored.get(k) for k in diff]}, this run {[model_config.get(k) for k in diff]}); "
@@ -43,7 +50,15 @@ def load_predictor_weights(predictor: torch.nn.Module, path: str | Path, model_c
     weights = {k[len(prefix):]: v for k, v in ckpt["state_dict"].items() if k.startswith(prefix)}
     if not weights:
         raise PredictorCheckpointError(f"{path} has no '{prefix}*' weights: not a retrospect training checkpoint")
-    predictor.load_state_dict(weights)
+    if not warm_memory:
+        predictor.load_state_dict(weights)
+        return
+    missing, unexpected = predictor.load_state_dict(weights, strict=False)
+    missing = [k for k in missing if not k.startswith("memory.")]
+    if missing or unexpected:
+        raise PredictorCheckpointError(f"{path}: its weights do not fit this predictor apart from its memory "
+                                       f"(missing {missing}, unexpected {unexpected})")  # fmt: skip
+    log.info("warm start from %s: its predictor, with a fresh latent memory of %d steps", path, model_config["memory"])
 
 
 def with_defaults(model_config: dict) -> dict:
