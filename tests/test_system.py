@@ -160,6 +160,20 @@ def test_two_stage_head_trains_on_a_frozen_baseline_predictor(tmp_path):
     assert len(stage2.prediction_cache) == 3 * 8  # every training sample seen (3 batches of 8) is cached
 
 
+def test_a_warm_start_trains_the_predictor_on_and_counts_its_epochs_on(tmp_path):
+    L.seed_everything(0)
+    dm = datamodule(tmp_path)
+    baseline = system("none")
+    trainer(tmp_path / "stage1", max_epochs=2, enable_checkpointing=True,
+            callbacks=[ModelCheckpoint(dirpath=tmp_path / "ckpt", save_last=True)]).fit(baseline, datamodule=dm)  # fmt: skip
+    warm = system("ret_c", **{"system.predictor_checkpoint": f"'{tmp_path / 'ckpt' / 'last.ckpt'}'"})
+    trainer(tmp_path / "warm", enable_checkpointing=True,
+            callbacks=[ModelCheckpoint(dirpath=tmp_path / "warm_ckpt", save_last=True)]).fit(warm, datamodule=dm)  # fmt: skip
+    assert any(not torch.equal(v, baseline.predictor.state_dict()[k]) for k, v in warm.predictor.state_dict().items())
+    assert warm.predictor_epochs == 2 + 1  # the baseline's two, then this run's one
+    assert torch.load(tmp_path / "warm_ckpt" / "last.ckpt", weights_only=True)["predictor_epochs"] == 3
+
+
 def test_predictor_checkpoint_errors_name_the_problem(tmp_path):
     from retrospect.utils.checkpoints import PredictorCheckpointError
 

@@ -103,6 +103,7 @@ class ClosedLoopSystem(L.LightningModule):
         # epochs the predictor has trained (its own, or those of the frozen baseline it came from): the training
         # budget the tables put the retrospection gain against; saved in the checkpoint
         self.predictor_epochs: Optional[int] = None
+        self.warm_start_epochs = 0  # epochs the predictor had trained before this run (a warm start from a checkpoint)
         # diagnostic (eval.blank_buffer): the head sees an empty buffer at every step, so what remains of its gain
         # over the baseline is refinement of the current prediction, not retrospection
         self.blank_buffer = False
@@ -124,8 +125,11 @@ class ClosedLoopSystem(L.LightningModule):
     def load_predictor_checkpoint(self) -> None:
         """The predictor's weights from ``predictor_checkpoint``, the baseline's run."""
         load_predictor_weights(self.predictor, self.hparams.predictor_checkpoint, self.hparams.model)
+        epochs = checkpoint_epochs(self.hparams.predictor_checkpoint)
         if self.freeze_predictor:
-            self.predictor_epochs = checkpoint_epochs(self.hparams.predictor_checkpoint)
+            self.predictor_epochs = epochs
+        else:  # a warm start: the predictor trains on, its epochs count on from the checkpoint's
+            self.warm_start_epochs = epochs or 0
 
     def setup(self, stage: str) -> None:
         # before the optimizer is built (torch refuses an empty parameter list with a less helpful message)
@@ -156,11 +160,13 @@ class ClosedLoopSystem(L.LightningModule):
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
         if not self.freeze_predictor:  # the predictor trains with the system: its epochs are this run's
-            self.predictor_epochs = checkpoint["epoch"] + 1
+            self.predictor_epochs = self.warm_start_epochs + checkpoint["epoch"] + 1
         checkpoint["predictor_epochs"] = self.predictor_epochs
+        checkpoint["warm_start_epochs"] = self.warm_start_epochs
 
     def on_load_checkpoint(self, checkpoint: dict) -> None:
         self.predictor_epochs = checkpoint.get("predictor_epochs")
+        self.warm_start_epochs = checkpoint.get("warm_start_epochs", 0)
 
     def train(self, mode: bool = True) -> "ClosedLoopSystem":
         super().train(mode)
