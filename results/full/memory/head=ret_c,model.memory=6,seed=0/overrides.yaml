@@ -1,0 +1,8 @@
+- experiment=sumo_converge
+- head=ret_c
+- model.memory=6
+- seed=0
+- trainer.max_epochs=2
+- data.limit_train=3000
+- resume=true
+- trainer.enable_progress_bar=false
