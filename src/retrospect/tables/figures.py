@@ -6,6 +6,7 @@ Built without pyplot (an Agg canvas per figure), so they are safe anywhere.
 
 from __future__ import annotations
 
+import textwrap
 from collections import defaultdict
 from pathlib import Path
 
@@ -40,7 +41,7 @@ def _save(fig: Figure, axes: list, path: Path, title: str) -> None:
         ax.grid(alpha=0.3)
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=8)
-    fig.suptitle(title[:90], fontsize=9)
+    fig.suptitle("\n".join(textwrap.wrap(title, 75 * len(axes))[:2]), fontsize=9)  # two lines fit the figure
     fig.tight_layout()
     fig.savefig(path, dpi=110)
 
