@@ -128,6 +128,18 @@ def ladder_checkpoint(run_dir: Path, epochs: int) -> Path | None:
     return path if path.is_file() else None
 
 
+def start_checkpoint(name: str, spec: dict, out_dir: Path, of: list[str], seed: int) -> Path:
+    """The predictor a sweep's jobs start from: the ``of`` run's best checkpoint, or (``from_epoch``) its ladder's."""
+    if "from_epoch" not in spec:
+        return checkpoint_of(baseline_run(out_dir, of, seed))
+    base = ladder_run(out_dir, of, seed)
+    ckpt = ladder_checkpoint(base, int(spec["from_epoch"]))
+    if ckpt is None:
+        raise PlanError(f"sweep '{name}': {base} has no checkpoint after {spec['from_epoch']} epochs "
+                        f"(checkpoints/ladder/) yet; let it train that far first")  # fmt: skip
+    return ckpt
+
+
 def plan_sweep(name: str, spec, seeds: list[int], common: list[str], budget: list[str], out_dir: Path) -> list[Job]:
     """The jobs of one sweep; the profile's ``common`` overrides go to every job, its ``budget`` to training jobs."""
     spec = OmegaConf.to_container(spec) if isinstance(spec, DictConfig) else dict(spec)
@@ -158,21 +170,12 @@ def plan_sweep(name: str, spec, seeds: list[int], common: list[str], budget: lis
                 if not of:
                     jobs.append(Job(kind, into, job_name(point, swept, seed), overrides))
                     continue
-                if "from_epoch" in spec:
-                    base = ladder_run(out_dir, of, seed)
-                    ckpt = ladder_checkpoint(base, int(spec["from_epoch"]))
-                    if ckpt is None:
-                        raise PlanError(f"sweep '{name}': {base} has no checkpoint after {spec['from_epoch']} epochs "
-                                        f"(checkpoints/ladder/) yet; let it train that far first")  # fmt: skip
+                if "rungs" not in spec:
+                    ckpt = start_checkpoint(name, spec, out_dir, of, seed)
                     jobs.append(Job(kind, into, job_name(point, swept, seed),
                                     [*overrides, f"system.predictor_checkpoint='{ckpt}'"]))  # fmt: skip
                     continue
                 base = baseline_run(out_dir, of, seed)
-                if "rungs" not in spec:
-                    ckpt = checkpoint_of(base)
-                    jobs.append(Job(kind, into, job_name(point, swept, seed),
-                                    [*overrides, f"system.predictor_checkpoint='{ckpt}'"]))  # fmt: skip
-                    continue
                 for epochs in spec["rungs"]:
                     ckpt = ladder_checkpoint(base, int(epochs))
                     if ckpt is None:
