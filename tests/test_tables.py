@@ -92,7 +92,8 @@ def test_finished_jobs_are_skipped_and_train_jobs_resume(tmp_path, monkeypatch):
     done = Job("train", "main", "head=ret_c,seed=0", ["head=ret_c"])
     write_run(tmp_path, "main", done.name, "ret_c", [1, 1, 1])
     todo = Job("train", "main", "head=ret_s,seed=0", ["head=ret_s"])
-    runner.run_jobs([done, todo], tmp_path, 1)
+    for job in (done, todo):
+        runner.run_job(job, tmp_path, None)
     (cmd,) = calls
     assert "head=ret_s" in cmd and "resume=true" in cmd and f"hydra.run.dir='{tmp_path}/main/head=ret_s,seed=0'" in cmd
 

@@ -1,9 +1,10 @@
 """``python -m retrospect.tables [profile=quick|full|paper] [stage=run|collect|all]`` (``make reproduce-tables``).
 
-Stage ``run`` goes through the profile's experiments in order (each sweep may take its predictor from an earlier
-one): every job is a ``retrospect.train`` / ``retrospect.eval`` run into ``<out_dir>/<sweep>/<job>/``, skipped when
-finished and resumed from its last checkpoint when interrupted, so a rerun continues where the last one stopped;
-each finished run's small files are published to ``results_dir`` (tracked). Stage ``collect`` writes
+Stage ``run`` runs the profile's experiments, each sweep as soon as those it takes its predictor or runs from have
+finished (tables/schedule.py): every job is a ``retrospect.train`` / ``retrospect.eval`` run into
+``<out_dir>/<sweep>/<job>/``, skipped when finished and resumed from its last checkpoint when interrupted, so a rerun
+continues where the last one stopped; each finished run's small files are published to ``results_dir`` (tracked).
+Stage ``collect`` writes
 ``<results_dir>/tables.md`` and ``<results_dir>/figures/*.png`` from the published files alone.
 """
 
@@ -19,7 +20,8 @@ from retrospect.cli_errors import report_named_errors
 from retrospect.config.schema import project_root, register_configs
 from retrospect.tables.collect import collect_tables
 from retrospect.tables.plan import PlanError, plan_sweep
-from retrospect.tables.runner import publish, run_jobs
+from retrospect.tables.runner import job_threads, publish, run_job
+from retrospect.tables.schedule import run_sweeps
 
 log = logging.getLogger("retrospect.tables")
 register_configs()
@@ -32,13 +34,16 @@ def sweeps_of(cfg: DictConfig) -> dict:
 
 
 def run_experiments(cfg: DictConfig, sweeps: dict, out_dir: Path, results_dir: Path) -> None:
+    """Every sweep of the profile, each once those it depends on have finished (tables/schedule.py)."""
     profile = cfg.profile
     budgets = OmegaConf.to_container(profile.overrides) or {}
-    for name in profile.experiments:
-        jobs = plan_sweep(name, sweeps[name], list(profile.seeds), list(profile.common), budgets.get(name, []), out_dir)
-        log.info("sweep %s: %d jobs", name, len(jobs))
-        for run_dir in run_jobs(jobs, out_dir, cfg.parallel):
-            publish(run_dir, out_dir, results_dir)
+    threads = job_threads(cfg.parallel)
+
+    def plan(name: str) -> list:
+        return plan_sweep(name, sweeps[name], list(profile.seeds), list(profile.common), budgets.get(name, []), out_dir)
+
+    run_sweeps(sweeps, plan, run_job=lambda job: run_job(job, out_dir, threads),
+               publish=lambda run_dir: publish(run_dir, out_dir, results_dir), parallel=cfg.parallel)
 
 
 @hydra.main(version_base="1.3", config_path=str(Path(project_root()) / "conf"), config_name="tables")

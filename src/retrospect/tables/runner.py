@@ -16,7 +16,6 @@ import sys
 from pathlib import Path
 
 import pandas as pd
-from joblib import Parallel, delayed
 
 from retrospect.config.schema import project_root
 from retrospect.tables.plan import Job
@@ -53,10 +52,9 @@ def run_job(job: Job, out_dir: Path, threads: int | None) -> Path:
     return run_dir
 
 
-def run_jobs(jobs: list[Job], out_dir: Path, parallel: int) -> list[Path]:
-    """Every job, ``parallel`` at a time (the cores split between them)."""
-    threads = max(1, (os.cpu_count() or 1) // parallel) if parallel > 1 else None
-    return Parallel(n_jobs=parallel, backend="threading")(delayed(run_job)(j, out_dir, threads) for j in jobs)
+def job_threads(parallel: int) -> int | None:
+    """Torch threads per job when ``parallel`` run at once: the cores split between them (None: torch's default)."""
+    return max(1, (os.cpu_count() or 1) // parallel) if parallel > 1 else None
 
 
 def validation_curve(run_dir: Path) -> pd.DataFrame | None:

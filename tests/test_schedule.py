@@ -1,0 +1,71 @@
+"""The sweep scheduler of ``python -m retrospect.tables``: dependencies first, independent sweeps beside each other."""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from retrospect.tables.plan import Job
+from retrospect.tables.schedule import SweepFailed, dependencies, run_sweeps
+
+
+class Recorder:
+    """A stand-in for running a job: records when each started and ended; jobs named ``fail*`` fail."""
+
+    def __init__(self, seconds: float = 0.05):
+        self.seconds, self.lock, self.spans, self.published = seconds, threading.Lock(), {}, []
+        self.running = self.most_at_once = 0
+
+    def run(self, job: Job) -> Path:
+        with self.lock:
+            self.running += 1
+            self.most_at_once = max(self.most_at_once, self.running)
+        start = time.monotonic()
+        time.sleep(self.seconds)
+        with self.lock:
+            self.running -= 1
+            self.spans[f"{job.into}/{job.name}"] = (start, time.monotonic())
+        if job.name.startswith("fail"):
+            raise RuntimeError("exit 1")
+        return Path(job.into) / job.name
+
+    def publish(self, run_dir: Path) -> None:
+        with self.lock:
+            self.published.append(str(run_dir))
+
+
+def jobs_of(names: dict[str, list[str]]):
+    return lambda sweep: [Job("train", sweep, n) for n in names[sweep]]
+
+
+def test_a_sweep_waits_for_its_sources_while_independent_sweeps_run_beside_them():
+    sweeps = {"converge": {}, "main": {"of": "converge"}, "blank": {"of": ["main"]}, "physics_av": {}}
+    names = {"converge": ["seed=0"], "main": ["head=ret_c", "head=ret_s"], "blank": ["head=ret_c"], "physics_av": ["a", "b"]}
+    rec = Recorder()
+    run_sweeps(sweeps, jobs_of(names), rec.run, rec.publish, parallel=2)
+    s = rec.spans
+    assert min(s["main/head=ret_c"][0], s["main/head=ret_s"][0]) >= s["converge/seed=0"][1]
+    assert s["blank/head=ret_c"][0] >= max(s["main/head=ret_c"][1], s["main/head=ret_s"][1])
+    assert s["physics_av/a"][0] < s["converge/seed=0"][1]  # did not wait for the SUMO chain
+    assert rec.most_at_once == 2  # never more than the slots
+    assert sorted(rec.published) == sorted(f"{k}/{n}" for k, v in names.items() for n in v)
+
+
+def test_a_failed_sweep_stops_its_dependants_only_and_every_failure_is_raised():
+    sweeps = {"converge": {}, "main": {"of": "converge"}, "physics": {}}
+    names = {"converge": ["fail_seed=0"], "main": ["head=ret_c"], "physics": ["cv"]}
+    rec = Recorder(0.01)
+    with pytest.raises(SweepFailed, match=r"converge/fail_seed=0: exit 1") as err:
+        run_sweeps(sweeps, jobs_of(names), rec.run, rec.publish, parallel=1)
+    assert "sweep 'main' not run: sweep 'converge'" in str(err.value)
+    assert "main/head=ret_c" not in rec.spans and rec.published == ["physics/cv"]
+
+
+def test_a_dependency_listed_after_its_dependant_is_a_named_error():
+    with pytest.raises(SweepFailed, match=r"sweep 'main' depends on \['converge'\], which come after it"):
+        dependencies({"main": {"of": "converge"}, "converge": {}})
+    # a source outside the plan (run earlier) is no dependency
+    assert dependencies({"blank": {"of": "main"}}) == {"blank": []}
