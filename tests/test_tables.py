@@ -84,6 +84,13 @@ def test_a_sweep_can_start_from_a_rung_of_a_baseline_still_training(tmp_path):
         plan_sweep("warm", spec, [1], [], [], tmp_path)
 
 
+def test_a_training_budget_may_not_change_the_validation_set(tmp_path):
+    # evaluations of a sweep's checkpoints get only the common overrides: a validation limit in a budget would
+    # pair runs over different scenarios (found in the quick profile's Argoverse-like sweeps)
+    with pytest.raises(PlanError, match="set it in the profile's common"):
+        plan_sweep("converge_av", {"train": ["experiment=sumo_av_converge"]}, [0], [], ["data.limit_val=200"], tmp_path)
+
+
 def test_finished_jobs_are_skipped_and_train_jobs_resume(tmp_path, monkeypatch):
     from retrospect.tables import runner
 

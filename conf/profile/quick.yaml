@@ -1,7 +1,7 @@
 # Every table and figure of the full profile aimed at <= 45 minutes on 2 cores (not yet timed on an idle machine): small slices of the data, few epochs,
 # one seed. The numbers show the pipeline works, not the method's gain (the caption of tables.md says so).
 name: quick
-caption: "Profile `quick`: small budgets (400 training / 400 validation scenarios, few epochs, one seed); these numbers check the pipeline, they do not measure the method."
+caption: "Profile `quick`: small budgets (400 training scenarios, 200 for the Argoverse-like and memory sweeps; 400 validation scenarios; few epochs; one seed); these numbers check the pipeline, they do not measure the method."
 seeds: [0]
 parallel: 2  # two one-thread jobs at once on 2 cores, from any sweeps whose sources are done (start-up and data loading weigh)
 experiments: [physics, converge, main, blank, budget, buffer, one_stage, physics_retro, ood, ood_nearest, ood_all, ood_leader,
@@ -11,14 +11,14 @@ common: ["data.limit_train=400", "data.limit_val=400"]
 overrides:
   converge: ["trainer.max_epochs=4"]
   main: ["trainer.max_epochs=5"]
-  budget: ["trainer.max_epochs=5"]
-  buffer: ["trainer.max_epochs=5"]
+  budget: ["trainer.max_epochs=3"]
+  buffer: ["trainer.max_epochs=3"]
   one_stage: ["trainer.max_epochs=3"]
   physics_retro: ["trainer.max_epochs=3"]
   converge_dense: ["trainer.max_epochs=4"]
   dense: ["trainer.max_epochs=5"]
-  converge_av: ["trainer.max_epochs=2", "data.limit_train=200", "data.limit_val=200"]
-  argoverse: ["trainer.max_epochs=3", "data.limit_train=200", "data.limit_val=200"]
+  converge_av: ["trainer.max_epochs=2", "data.limit_train=200"]  # validation: the 400 of common, as every table's run
+  argoverse: ["trainer.max_epochs=3", "data.limit_train=200"]
   converge_interaction: ["trainer.max_epochs=3"]
   interaction: ["trainer.max_epochs=4"]
   memory: ["trainer.max_epochs=2", "data.limit_train=200"]  # validation on the 400 of the blank-buffer evaluation

@@ -147,6 +147,9 @@ def plan_sweep(name: str, spec, seeds: list[int], common: list[str], budget: lis
     if unknown or ("train" in spec) == ("eval" in spec):
         raise PlanError(f"sweep '{name}': give exactly one of train/eval and only keys {sorted(SWEEP_KEYS)}; "
                         f"got {sorted(spec)}")  # fmt: skip
+    if any(o.lstrip("+").startswith("data.limit_val=") for o in budget):
+        raise PlanError(f"sweep '{name}': the profile's overrides (training budgets) set data.limit_val, but the runs a "
+                        f"table pairs must see the same validation scenarios; set it in the profile's common")  # fmt: skip
     kind = "train" if "train" in spec else "eval"
     into = spec.get("into") or name
     of = spec.get("of")
