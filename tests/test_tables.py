@@ -219,3 +219,15 @@ def test_every_profile_names_valid_sweeps_whose_runs_compose(profile):
             for grid in _as_grids(spec[kind]):  # the first point of each grid (the others differ in values only)
                 extra = list(cfg.profile.common) + (budgets.get(name, []) if kind == "train" else [])
                 compose(kind, overrides=[*expand_grid(grid)[0], *extra])
+
+
+def test_a_head_has_one_colour_in_both_panels_of_the_budget_figure(tmp_path, monkeypatch):
+    from retrospect.tables import figures
+
+    captured = []
+    monkeypatch.setattr(figures, "_save", lambda fig, axes, path, title: captured.extend(axes))
+    recs = [{"head": h, "predictor_epochs": e, "minADE": [v]} for e, (b, s, c) in {1: (2.0, 1.5, 1.2), 2: (1.5, 1.3, 1.2)}.items()
+            for h, v in (("none", b), ("ret_s", s), ("ret_c", c))]  # fmt: skip
+    figures.plot_budget(recs, [], tmp_path / "budget.png", "budget")
+    left, right = ({line.get_label(): line.get_color() for line in ax.get_lines()} for ax in captured)
+    assert set(right) == {"Ret-S", "Ret-C"} and all(right[h] == left[h] for h in right)

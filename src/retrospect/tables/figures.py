@@ -25,6 +25,11 @@ def head_rank(head: str) -> int:
     return HEAD_ORDER.get(head, len(HEAD_ORDER))
 
 
+def color(head: str) -> str:
+    """A head's colour, the same in every panel and figure (matplotlib's cycle by the head's rank)."""
+    return f"C{head_rank(head)}"
+
+
 def label(head: str) -> str:
     """A head's legend entry: its ``CONFIG.LABEL`` (retrospect.heads), else its name."""
     return "baseline" if head == "none" else head_label(head)
@@ -108,11 +113,11 @@ def plot_budget(recs: list[dict], physics: list[dict], path: Path, title: str) -
     heads = sorted({h for row in rows.values() for h in row}, key=head_rank)
     for h in heads:
         pts = [(e, row[h]) for e, row in rows.items() if h in row]
-        left.plot(*zip(*pts), marker="o", label=label(h))
+        left.plot(*zip(*pts), marker="o", color=color(h), label=label(h))
         if h != "none":
             gain = [(row["none"], 100 * (1 - row[h] / row["none"])) for row in rows.values() if h in row and "none" in row]
             if gain:
-                right.plot(*zip(*gain), marker="o", label=label(h))
+                right.plot(*zip(*gain), marker="o", color=color(h), label=label(h))
     for r in physics:
         left.axhline(r["minADE"][-1], ls="--", color="0.5", label=physics_label(r))
     left.set_xscale("log", base=2)
@@ -133,7 +138,7 @@ def plot_buffer(recs: list[dict], baselines: list[dict], path: Path, title: str)
             if r["head"] == h:
                 by_b[r["B"]].append(r["minADE"][-1])
         bs = sorted(by_b)
-        ax.plot(bs, [sum(by_b[b]) / len(by_b[b]) for b in bs], marker="o", label=label(h))
+        ax.plot(bs, [sum(by_b[b]) / len(by_b[b]) for b in bs], marker="o", color=color(h), label=label(h))
     if baselines:
         ax.axhline(sum(r["minADE"][-1] for r in baselines) / len(baselines), color="k", ls=":", label="baseline")
     ax.set_xlabel("buffer length B")
