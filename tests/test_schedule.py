@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from retrospect.tables.plan import Job
-from retrospect.tables.schedule import SweepFailed, dependencies, run_sweeps
+from retrospect.tables.schedule import Slots, SweepFailed, run_sweeps, units
 
 
 class Recorder:
@@ -38,14 +38,15 @@ class Recorder:
 
 
 def jobs_of(names: dict[str, list[str]]):
-    return lambda sweep: [Job("train", sweep, n) for n in names[sweep]]
+    """Each sweep's job names; ``{seed}`` in a name becomes the unit's seed."""
+    return lambda sweep, seed: [Job("train", sweep, n.format(seed=seed)) for n in names[sweep]]
 
 
 def test_a_sweep_waits_for_its_sources_while_independent_sweeps_run_beside_them():
-    sweeps = {"converge": {}, "main": {"of": "converge"}, "blank": {"of": ["main"]}, "physics_av": {}}
+    sweeps = {"converge": {}, "main": {"of": "converge"}, "blank": {"eval": [], "of": ["main"]}, "physics_av": {}}
     names = {"converge": ["seed=0"], "main": ["head=ret_c", "head=ret_s"], "blank": ["head=ret_c"], "physics_av": ["a", "b"]}
     rec = Recorder()
-    run_sweeps(sweeps, jobs_of(names), rec.run, rec.publish, parallel=2)
+    run_sweeps(sweeps, [0], jobs_of(names), rec.run, rec.publish, parallel=2)
     s = rec.spans
     assert min(s["main/head=ret_c"][0], s["main/head=ret_s"][0]) >= s["converge/seed=0"][1]
     assert s["blank/head=ret_c"][0] >= max(s["main/head=ret_c"][1], s["main/head=ret_s"][1])
@@ -54,18 +55,50 @@ def test_a_sweep_waits_for_its_sources_while_independent_sweeps_run_beside_them(
     assert sorted(rec.published) == sorted(f"{k}/{n}" for k, v in names.items() for n in v)
 
 
+def test_each_seed_goes_on_once_its_own_baseline_is_done():
+    sweeps = {"converge": {"seeds": "all"}, "main": {"of": "converge", "seeds": "all"}, "budget": {"of": "converge"},
+              "blank": {"eval": [], "of": "main"}}  # fmt: skip
+    graph = units(sweeps, [0, 1], lambda sweep: set())
+    assert graph[("main", 1)] == [("converge", 1)] and graph[("budget", 0)] == [("converge", 0)]
+    assert ("budget", 1) not in graph and graph[("blank", 1)] == [("main", 1)]
+    # seed 1's baseline trains longer: seed 0's main and blank run meanwhile
+    names = {"converge": ["seed={seed}"], "main": ["head=ret_c,seed={seed}"], "budget": ["rung"], "blank": ["b{seed}"]}
+    rec = Recorder()
+    slow = rec.run
+    rec.run = lambda job: (time.sleep(0.3) if job.name == "seed=1" else None, slow(job))[1]
+    run_sweeps(sweeps, [0, 1], jobs_of(names), rec.run, rec.publish, parallel=2)
+    s = rec.spans
+    assert s["blank/b0"][1] < s["converge/seed=1"][1] and s["budget/rung"][1] < s["converge/seed=1"][1]
+    assert s["main/head=ret_c,seed=1"][0] >= s["converge/seed=1"][1]
+
+
+def test_slots_go_to_the_earlier_sweep_first():
+    slots, order, gate = Slots(1), [], threading.Event()
+    holder = threading.Thread(target=slots.run, args=((0,), gate.wait))
+    holder.start()
+    time.sleep(0.05)
+    waiters = [threading.Thread(target=slots.run, args=((p,), order.append, p)) for p in [(5,), (2,), (9,)]]
+    for w in waiters:
+        w.start()
+        time.sleep(0.02)
+    gate.set()
+    for t in [holder, *waiters]:
+        t.join()
+    assert order == [(2,), (5,), (9,)]
+
+
 def test_a_failed_sweep_stops_its_dependants_only_and_every_failure_is_raised():
     sweeps = {"converge": {}, "main": {"of": "converge"}, "physics": {}}
     names = {"converge": ["fail_seed=0"], "main": ["head=ret_c"], "physics": ["cv"]}
     rec = Recorder(0.01)
     with pytest.raises(SweepFailed, match=r"converge/fail_seed=0: exit 1") as err:
-        run_sweeps(sweeps, jobs_of(names), rec.run, rec.publish, parallel=1)
-    assert "sweep 'main' not run: sweep 'converge'" in str(err.value)
+        run_sweeps(sweeps, [0], jobs_of(names), rec.run, rec.publish, parallel=1)
+    assert "sweep 'main' seed 0 not run: sweep 'converge' seed 0" in str(err.value)
     assert "main/head=ret_c" not in rec.spans and rec.published == ["physics/cv"]
 
 
 def test_a_dependency_listed_after_its_dependant_is_a_named_error():
     with pytest.raises(SweepFailed, match=r"sweep 'main' depends on \['converge'\], which come after it"):
-        dependencies({"main": {"of": "converge"}, "converge": {}})
-    # a source outside the plan (run earlier) is no dependency
-    assert dependencies({"blank": {"of": "main"}}) == {"blank": []}
+        units({"main": {"of": "converge"}, "converge": {}}, [0], lambda sweep: set())
+    # a source outside the plan (run earlier) is no dependency; an evaluation of it runs the seeds it finished
+    assert units({"blank": {"eval": [], "of": "main"}}, [0, 1, 2], lambda sweep: {0, 2}) == {("blank", 0): [], ("blank", 2): []}

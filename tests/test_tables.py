@@ -66,8 +66,10 @@ def test_two_stage_sweeps_take_the_same_seeds_baseline_and_its_ladder(tmp_path):
         ("eval", "epochs=002,head=none,seed=0"), ("train", "epochs=002,head=ret_s,seed=0"),
         ("train", "epochs=001,head=ret_c,seed=0"), ("train", "epochs=002,head=ret_c,seed=0")]  # fmt: skip
     assert any(o.endswith("ladder/epoch001.ckpt'") for o in rungs[3].overrides)
-    evals = plan_sweep("ood", {"eval": ["eval=ood"], "of": ["converge"]}, [0], [], [], tmp_path)
+    evals = plan_sweep("ood", {"eval": ["eval=ood"], "of": ["converge"]}, [0, 1], [], [], tmp_path)
     assert [j.name for j in evals] == ["seed=0", "seed=1"] and "seed=1" in evals[1].overrides
+    # the scheduler plans seed by seed: an evaluation unit takes the source runs of its seed only
+    assert [j.name for j in plan_sweep("ood", {"eval": ["eval=ood"], "of": ["converge"]}, [1], [], [], tmp_path)] == ["seed=1"]
 
 
 def test_a_sweep_can_start_from_a_rung_of_a_baseline_still_training(tmp_path):

@@ -19,7 +19,7 @@ from omegaconf import DictConfig, OmegaConf
 from retrospect.cli_errors import report_named_errors
 from retrospect.config.schema import project_root, register_configs
 from retrospect.tables.collect import collect_tables
-from retrospect.tables.plan import PlanError, plan_sweep
+from retrospect.tables.plan import PlanError, finished_runs, plan_sweep, run_seed
 from retrospect.tables.runner import job_threads, publish, run_job
 from retrospect.tables.schedule import run_sweeps
 
@@ -34,16 +34,17 @@ def sweeps_of(cfg: DictConfig) -> dict:
 
 
 def run_experiments(cfg: DictConfig, sweeps: dict, out_dir: Path, results_dir: Path) -> None:
-    """Every sweep of the profile, each once those it depends on have finished (tables/schedule.py)."""
+    """Every sweep of the profile, seed by seed, each once the runs it depends on have finished (tables/schedule.py)."""
     profile = cfg.profile
     budgets = OmegaConf.to_container(profile.overrides) or {}
     threads = job_threads(cfg.parallel)
 
-    def plan(name: str) -> list:
-        return plan_sweep(name, sweeps[name], list(profile.seeds), list(profile.common), budgets.get(name, []), out_dir)
+    def plan(name: str, seed: int) -> list:
+        return plan_sweep(name, sweeps[name], [seed], list(profile.common), budgets.get(name, []), out_dir)
 
-    run_sweeps(sweeps, plan, run_job=lambda job: run_job(job, out_dir, threads),
-               publish=lambda run_dir: publish(run_dir, out_dir, results_dir), parallel=cfg.parallel)
+    run_sweeps(sweeps, list(profile.seeds), plan, run_job=lambda job: run_job(job, out_dir, threads),
+               publish=lambda run_dir: publish(run_dir, out_dir, results_dir), parallel=cfg.parallel,
+               seeds_on_disk=lambda sweep: {run_seed(d) for d in finished_runs(out_dir, [sweep])})
 
 
 @hydra.main(version_base="1.3", config_path=str(Path(project_root()) / "conf"), config_name="tables")

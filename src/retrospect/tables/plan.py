@@ -87,6 +87,10 @@ def finished_runs(out_dir: Path, sweeps: list[str]) -> list[Path]:
     return [m.parent for s in sweeps for m in sorted((out_dir / s).glob("*/metrics.json"))]
 
 
+def run_seed(run_dir: Path) -> int:
+    return json.loads((run_dir / "metrics.json").read_text()).get("seed", 0)
+
+
 def checkpoint_of(run_dir: Path) -> Path:
     """The checkpoint a run's metrics.json names (best by val/minADE), also when the run directory has moved."""
     ckpt = json.loads((run_dir / "metrics.json").read_text()).get("checkpoint")
@@ -103,7 +107,7 @@ def checkpoint_of(run_dir: Path) -> Path:
 def baseline_run(out_dir: Path, sweeps: list[str], seed: int) -> Path:
     """The single finished ``head=none`` run with this seed under the given sweep directories."""
     runs = [d for d in finished_runs(out_dir, sweeps)
-            if (m := json.loads((d / "metrics.json").read_text()))["head"] == "none" and m.get("seed") == seed]  # fmt: skip
+            if json.loads((d / "metrics.json").read_text())["head"] == "none" and run_seed(d) == seed]  # fmt: skip
     if len(runs) != 1:
         raise PlanError(f"expected one finished head=none run with seed={seed} under {[str(out_dir / s) for s in sweeps]} "
                         f"to take the predictor from, found {len(runs)}; run sweep {sweeps} first")  # fmt: skip
@@ -157,13 +161,15 @@ def plan_sweep(name: str, spec, seeds: list[int], common: list[str], budget: lis
     use_seeds = seeds if spec.get("seeds") == "all" else seeds[:1]
     grids = _as_grids(spec[kind])
     jobs: list[Job] = []
-    if kind == "eval" and of:  # every finished run of the source sweeps, same overrides
+    if kind == "eval" and of:  # every finished run of the source sweeps with one of the seeds, same overrides
         (grid,) = grids
         for run_dir in finished_runs(out_dir, of):
-            ckpt, seed = checkpoint_of(run_dir), json.loads((run_dir / "metrics.json").read_text()).get("seed", 0)
-            jobs.append(Job("eval", into, run_dir.name, [f"ckpt_path='{ckpt}'", *grid, f"seed={seed}", *common]))
+            if (seed := run_seed(run_dir)) in seeds:
+                ckpt = checkpoint_of(run_dir)
+                jobs.append(Job("eval", into, run_dir.name, [f"ckpt_path='{ckpt}'", *grid, f"seed={seed}", *common]))
         if not jobs:
-            raise PlanError(f"sweep '{name}': no finished runs under {of} to evaluate; run those sweeps first")
+            raise PlanError(f"sweep '{name}': no finished runs with seed in {seeds} under {of} to evaluate; "
+                            f"run those sweeps first")  # fmt: skip
         return jobs
     for grid in grids:
         swept = swept_keys(grid, len(grids) > 1)

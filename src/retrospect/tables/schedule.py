@@ -1,15 +1,17 @@
-"""Runs the sweeps of a profile as a dependency graph: each sweep starts as soon as the sweeps it takes its
-predictor or runs from (its ``of``) have finished, and the jobs of all started sweeps share ``parallel`` slots.
+"""Runs the sweeps of a profile as a dependency graph of (sweep, seed) units: a unit starts as soon as the units it
+takes its predictor or runs from (its sweep's ``of``, same seed) have finished, and the jobs of all started units
+share ``parallel`` slots.
 
 So on 2 cores the SUMO chain (converge -> main -> blank, ...) trains beside the Argoverse-like and INTERACTION
-chains instead of leaving a core idle while a sweep of one job runs. Jobs are taken in the profile's order where
-several wait for a slot. A failed sweep stops only the sweeps that depend on it; the others finish, then the
-failures are raised together.
+chains, and seed 0's main table starts once seed 0's baseline has converged, while seeds 1 and 2 still train.
+Where several jobs wait for a slot, the earlier sweep of the profile goes first. A failed unit stops only the units
+that depend on it; the others finish, then the failures are raised together.
 """
 
 from __future__ import annotations
 
 import logging
+import threading
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
@@ -19,50 +21,94 @@ from retrospect.tables.plan import Job
 
 log = logging.getLogger("retrospect.tables")
 
+Unit = tuple[str, int]  # (sweep, seed)
+
 
 class SweepFailed(RetrospectError, RuntimeError):
     """One or more sweeps failed (their logs are named); the sweeps that did not depend on them have finished."""
 
 
-def dependencies(sweeps: dict[str, dict]) -> dict[str, list[str]]:
-    """Per sweep, the sweeps of this plan it depends on (its ``of``); one outside the plan must have run before."""
-    deps = {}
+def sources(spec: dict) -> list[str]:
+    of = spec.get("of")
+    return [of] if isinstance(of, str) else list(of or [])
+
+
+def units(sweeps: dict[str, dict], seeds: list[int], seeds_on_disk: Callable[[str], set[int]]) -> dict[Unit, list[Unit]]:
+    """Every (sweep, seed) of the plan with the units it depends on, in the profile's order.
+
+    A sweep runs the profile's first seed, or all with ``seeds: all``; an ``eval`` sweep of other sweeps runs the seeds
+    of their runs (those in the plan, and those already finished on disk for sources outside it). A unit depends on
+    its sources' unit of the same seed, or on all their units if they do not run that seed.
+    """
+    seeds_of: dict[str, list[int]] = {}
+    graph: dict[Unit, list[Unit]] = {}
     for name, spec in sweeps.items():
-        of = spec.get("of")
-        of = [of] if isinstance(of, str) else list(of or [])
-        earlier = list(sweeps)[: list(sweeps).index(name)]
-        later = [d for d in of if d in sweeps and d not in earlier]
+        of = sources(spec)
+        later = [s for s in of if s in sweeps and s not in seeds_of]
         if later:
             raise SweepFailed(f"sweep '{name}' depends on {later}, which come after it in profile.experiments; "
                               f"list them before '{name}'")  # fmt: skip
-        deps[name] = [d for d in of if d in sweeps]
-    return deps
+        if "eval" in spec and of:
+            found = set().union(*(seeds_of[s] if s in sweeps else seeds_on_disk(s) for s in of))
+            seeds_of[name] = sorted(found) or seeds[:1]  # none: the unit's planning says what to run first
+        else:
+            seeds_of[name] = list(seeds) if spec.get("seeds") == "all" else list(seeds[:1])
+        for seed in seeds_of[name]:
+            graph[(name, seed)] = [(s, x) for s in of if s in sweeps
+                                   for x in ([seed] if seed in seeds_of[s] else seeds_of[s])]  # fmt: skip
+    return graph
 
 
-def run_sweeps(sweeps: dict[str, dict], plan: Callable[[str], list[Job]], run_job: Callable[[Job], Path],
-               publish: Callable[[Path], object], parallel: int) -> None:
-    """Plan each sweep once its dependencies are done, run its jobs on the shared slots, publish each finished run."""
-    deps = dependencies(sweeps)
-    with ThreadPoolExecutor(max_workers=max(1, parallel)) as slots, ThreadPoolExecutor(max_workers=len(sweeps) or 1) as chains:
-        done: dict[str, Future] = {}
+class Slots:
+    """``n`` slots handed out by priority (lower first) to the threads waiting for one."""
 
-        def sweep(name: str) -> None:
-            for dep in deps[name]:
-                if done[dep].exception() is not None:
-                    raise SweepFailed(f"sweep '{name}' not run: sweep '{dep}' it depends on failed")
-            jobs = plan(name)
-            log.info("sweep %s: %d jobs", name, len(jobs))
-            errors = []
-            for job, future in [(job, slots.submit(run_job, job)) for job in jobs]:  # in order, on free slots
+    def __init__(self, n: int):
+        self.free, self.waiting, self.cond = n, [], threading.Condition()
+
+    def run(self, priority: tuple, fn: Callable, *args):
+        with self.cond:
+            self.waiting.append(priority)
+            self.cond.wait_for(lambda: self.free > 0 and min(self.waiting) == priority)
+            self.waiting.remove(priority)
+            self.free -= 1
+            self.cond.notify_all()
+        try:
+            return fn(*args)
+        finally:
+            with self.cond:
+                self.free += 1
+                self.cond.notify_all()
+
+
+def run_sweeps(sweeps: dict[str, dict], seeds: list[int], plan: Callable[[str, int], list[Job]],
+               run_job: Callable[[Job], Path], publish: Callable[[Path], object], parallel: int,
+               seeds_on_disk: Callable[[str], set[int]] = lambda sweep: set()) -> None:  # fmt: skip
+    """Plan each unit once its dependencies are done, run its jobs on the shared slots, publish each finished run."""
+    graph = units(sweeps, seeds, seeds_on_disk)
+    order = {name: i for i, name in enumerate(sweeps)}
+    slots = Slots(max(1, parallel))
+    done: dict[Unit, Future] = {}
+
+    def unit(name: str, seed: int) -> None:
+        for dep in graph[(name, seed)]:
+            if done[dep].exception() is not None:
+                raise SweepFailed(f"sweep '{name}' seed {seed} not run: sweep '{dep[0]}' seed {dep[1]} it depends on failed")
+        jobs = plan(name, seed)
+        log.info("sweep %s, seed %d: %d jobs", name, seed, len(jobs))
+        errors = []
+        with ThreadPoolExecutor(max_workers=len(jobs) or 1) as pool:  # each job waits for a slot by its priority
+            futures = [(job, pool.submit(slots.run, (order[name], seed, i), run_job, job)) for i, job in enumerate(jobs)]
+            for job, future in futures:
                 try:
                     publish(future.result())
-                except Exception as err:  # the sweep's other jobs still run and publish
+                except Exception as err:  # the unit's other jobs still run and publish
                     errors.append(f"{job.into}/{job.name}: {err}")
-            if errors:
-                raise SweepFailed("; ".join(errors))
+        if errors:
+            raise SweepFailed("; ".join(errors))
 
-        for name in sweeps:  # dependencies come earlier, so their futures exist
-            done[name] = chains.submit(sweep, name)
-        failures = [f"{name}: {err}" for name, f in done.items() if (err := f.exception()) is not None]
+    with ThreadPoolExecutor(max_workers=len(graph) or 1) as chains:
+        for name, seed in graph:  # dependencies come earlier, so their futures exist
+            done[(name, seed)] = chains.submit(unit, name, seed)
+    failures = [f"{n} (seed {s}): {err}" for (n, s), f in done.items() if (err := f.exception()) is not None]
     if failures:
         raise SweepFailed("sweeps failed:\n  " + "\n  ".join(failures))
