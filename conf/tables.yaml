@@ -163,6 +163,7 @@ sweeps:
     title: "Diagnostic: the SUMO memory sweep with the error buffer hidden (memory stays)"
   memory_interaction:
     train: ["experiment=interaction_converge", "head=none,ret_c", "model.memory=0,6"]
+    seeds: all  # memory + Ret-C gained most here: seeds say whether it holds
     title: "INTERACTION, one stage: baseline, memory, Ret-C, Ret-C + memory (model.memory=6)"
   blank_memory_interaction:
     eval: ["eval.blank_buffer=true"]
