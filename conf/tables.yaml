@@ -17,7 +17,7 @@ defaults:
   - profile: full
   - _self_
 
-stage: all  # run | collect | all
+stage: all  # run | collect | all | status (per sweep and seed: jobs done, to run, or what it waits for; runs nothing)
 out_dir: ${paths.root}/outputs/tables/${profile.name}
 results_dir: ${paths.root}/results/${profile.name}
 parallel: ${profile.parallel}  # jobs at once (the cores are split between them: each gets cores / parallel threads)

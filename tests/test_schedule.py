@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from retrospect.tables.plan import Job
-from retrospect.tables.schedule import Slots, SweepFailed, run_sweeps, units
+from retrospect.tables.schedule import Slots, SweepFailed, run_sweeps, status, units
 
 
 class Recorder:
@@ -102,3 +102,13 @@ def test_a_dependency_listed_after_its_dependant_is_a_named_error():
         units({"main": {"of": "converge"}, "converge": {}}, [0], lambda sweep: set())
     # a source outside the plan (run earlier) is no dependency; an evaluation of it runs the seeds it finished
     assert units({"blank": {"eval": [], "of": "main"}}, [0, 1, 2], lambda sweep: {0, 2}) == {("blank", 0): [], ("blank", 2): []}
+
+
+def test_status_says_what_is_done_what_runs_next_and_what_waits():
+    sweeps = {"converge": {"seeds": "all"}, "main": {"of": "converge", "seeds": "all"}, "blank": {"eval": [], "of": "main"}}
+    names = {"converge": ["seed={seed}"], "main": ["head=ret_c,seed={seed}", "head=ret_s,seed={seed}"], "blank": ["b"]}
+    finished = {"converge/seed=0", "main/head=ret_c,seed=0"}
+    lines = status(sweeps, [0, 1], jobs_of(names), is_done=lambda j: f"{j.into}/{j.name}" in finished)
+    assert lines == ["converge, seed 0: 1/1 done", "converge, seed 1: 0/1 done; to run: seed=1",
+                     "main, seed 0: 1/2 done; to run: head=ret_s,seed=0", "main, seed 1: waits for converge seed 1",
+                     "blank, seed 0: waits for main seed 0", "blank, seed 1: waits for main seed 1"]  # fmt: skip

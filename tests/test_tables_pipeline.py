@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -48,6 +49,11 @@ def test_smoke_profile_writes_every_table_and_figure(tmp_path):
     stamps = {p: p.stat().st_mtime_ns for p in (tmp_path / "out").glob("*/*/metrics.json")}
     again = tables(tmp_path)
     assert "done already" in again.stderr + again.stdout
+    assert stamps == {p: p.stat().st_mtime_ns for p in (tmp_path / "out").glob("*/*/metrics.json")}
+    # and stage=status says so, sweep by sweep, without running anything
+    lines = [ln for ln in tables(tmp_path, "stage=status").stdout.splitlines() if ", seed " in ln]
+    assert {ln.split(",")[0] for ln in lines} == sweeps
+    assert all(re.fullmatch(r"\w+, seed 0: (\d+)/\1 done", ln) for ln in lines), lines
     assert stamps == {p: p.stat().st_mtime_ns for p in (tmp_path / "out").glob("*/*/metrics.json")}
 
     # a fresh clone has only the published results: collect rebuilds the same tables from them

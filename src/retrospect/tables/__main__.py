@@ -1,4 +1,4 @@
-"""``python -m retrospect.tables [profile=quick|full|paper] [stage=run|collect|all]`` (``make reproduce-tables``).
+"""``python -m retrospect.tables [profile=quick|full|paper] [stage=run|collect|all|status]`` (``make reproduce-tables``).
 
 Stage ``run`` runs the profile's experiments, each sweep as soon as those it takes its predictor or runs from have
 finished (tables/schedule.py): every job is a ``retrospect.train`` / ``retrospect.eval`` run into
@@ -21,7 +21,7 @@ from retrospect.config.schema import project_root, register_configs
 from retrospect.tables.collect import collect_tables
 from retrospect.tables.plan import PlanError, finished_runs, plan_sweep, run_seed
 from retrospect.tables.runner import job_threads, publish, run_job
-from retrospect.tables.schedule import run_sweeps
+from retrospect.tables.schedule import run_sweeps, status
 
 log = logging.getLogger("retrospect.tables")
 register_configs()
@@ -33,31 +33,38 @@ def sweeps_of(cfg: DictConfig) -> dict:
     return {n: OmegaConf.to_container(sweeps[n]) for n in cfg.profile.experiments}
 
 
-def run_experiments(cfg: DictConfig, sweeps: dict, out_dir: Path, results_dir: Path) -> None:
-    """Every sweep of the profile, seed by seed, each once the runs it depends on have finished (tables/schedule.py)."""
-    profile = cfg.profile
-    budgets = OmegaConf.to_container(profile.overrides) or {}
-    threads = job_threads(cfg.parallel)
+def planner(cfg: DictConfig, sweeps: dict, out_dir: Path) -> dict:
+    """The arguments the scheduler shares between ``run`` and ``status``: seeds, the plan of a unit, the runs on disk."""
+    budgets = OmegaConf.to_container(cfg.profile.overrides) or {}
 
     def plan(name: str, seed: int) -> list:
-        return plan_sweep(name, sweeps[name], [seed], list(profile.common), budgets.get(name, []), out_dir)
+        return plan_sweep(name, sweeps[name], [seed], list(cfg.profile.common), budgets.get(name, []), out_dir)
 
-    run_sweeps(sweeps, list(profile.seeds), plan, run_job=lambda job: run_job(job, out_dir, threads),
-               publish=lambda run_dir: publish(run_dir, out_dir, results_dir), parallel=cfg.parallel,
-               seeds_on_disk=lambda sweep: {run_seed(d) for d in finished_runs(out_dir, [sweep])})
+    return {"seeds": list(cfg.profile.seeds), "plan": plan,
+            "seeds_on_disk": lambda sweep: {run_seed(d) for d in finished_runs(out_dir, [sweep])}}  # fmt: skip
+
+
+def run_experiments(cfg: DictConfig, sweeps: dict, out_dir: Path, results_dir: Path) -> None:
+    """Every sweep of the profile, seed by seed, each once the runs it depends on have finished (tables/schedule.py)."""
+    threads = job_threads(cfg.parallel)
+    run_sweeps(sweeps, **planner(cfg, sweeps, out_dir), run_job=lambda job: run_job(job, out_dir, threads),
+               publish=lambda run_dir: publish(run_dir, out_dir, results_dir), parallel=cfg.parallel)
 
 
 @hydra.main(version_base="1.3", config_path=str(Path(project_root()) / "conf"), config_name="tables")
 @report_named_errors
 def main(cfg: DictConfig) -> None:
     out_dir, results_dir = Path(cfg.out_dir), Path(cfg.results_dir)
-    if cfg.stage not in ("run", "collect", "all"):
-        raise PlanError(f"stage must be run, collect or all, got {cfg.stage!r}")
+    if cfg.stage not in ("run", "collect", "all", "status"):
+        raise PlanError(f"stage must be run, collect, all or status, got {cfg.stage!r}")
     unknown = [n for n in cfg.profile.experiments if n not in cfg.sweeps and n not in cfg.profile.sweeps]
     if unknown:
         raise PlanError(f"profile '{cfg.profile.name}' names experiments {unknown} that are not sweeps of conf/tables.yaml "
                         f"({list(cfg.sweeps)})")  # fmt: skip
     sweeps = sweeps_of(cfg)
+    if cfg.stage == "status":  # what is done and what waits, nothing runs
+        lines = status(sweeps, **planner(cfg, sweeps, out_dir), is_done=lambda j: (j.run_dir(out_dir) / "metrics.json").is_file())
+        print("\n".join(lines))
     if cfg.stage in ("run", "all"):
         run_experiments(cfg, sweeps, out_dir, results_dir)
     if cfg.stage in ("collect", "all"):

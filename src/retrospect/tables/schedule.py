@@ -59,6 +59,28 @@ def units(sweeps: dict[str, dict], seeds: list[int], seeds_on_disk: Callable[[st
     return graph
 
 
+def status(sweeps: dict[str, dict], seeds: list[int], plan: Callable[[str, int], list[Job]],
+           is_done: Callable[[Job], bool], seeds_on_disk: Callable[[str], set[int]] = lambda sweep: set()) -> list[str]:
+    """Per unit, one line: its finished and total jobs, or what it waits for; nothing runs (``stage=status``)."""
+    graph, finished, lines = units(sweeps, seeds, seeds_on_disk), set(), []
+    for (name, seed), deps in graph.items():
+        waiting = [f"{d} seed {x}" for d, x in deps if (d, x) not in finished]
+        if waiting:
+            lines.append(f"{name}, seed {seed}: waits for {', '.join(waiting)}")
+            continue
+        try:
+            jobs = plan(name, seed)
+        except RetrospectError as err:  # a source outside the plan has not run yet
+            lines.append(f"{name}, seed {seed}: cannot be planned yet: {err}")
+            continue
+        done = [j for j in jobs if is_done(j)]
+        todo = [j.name for j in jobs if not is_done(j)]
+        if len(done) == len(jobs):
+            finished.add((name, seed))
+        lines.append(f"{name}, seed {seed}: {len(done)}/{len(jobs)} done" + (f"; to run: {', '.join(todo)}" if todo else ""))
+    return lines
+
+
 class Slots:
     """``n`` slots handed out by priority (lower first) to the threads waiting for one."""
 
