@@ -133,7 +133,7 @@ def test_data_command_names_a_source_error_wrapped_by_instantiate(tmp_path):
 
 def test_tables_command_names_a_bad_stage(tmp_path):
     proc = command("retrospect.tables", "stage=everything", f"hydra.run.dir={tmp_path}")
-    assert_one_line(proc, "PlanError", "stage must be run, collect or all, got 'everything'")
+    assert_one_line(proc, "PlanError", "stage must be run, collect, all or status, got 'everything'")
 
 
 def test_full_traceback_on_request(tmp_path):
