@@ -83,6 +83,12 @@ def swept_keys(grid: list[str], multi: bool) -> set[str]:
     return keys | {"head"} & {o.partition("=")[0] for o in grid}
 
 
+def sources(spec: dict) -> list[str]:
+    """The sweeps a sweep takes its predictor or runs from (its ``of``: one name or a list)."""
+    of = spec.get("of")
+    return [of] if isinstance(of, str) else list(of or [])
+
+
 def finished_runs(out_dir: Path, sweeps: list[str]) -> list[Path]:
     return [m.parent for s in sweeps for m in sorted((out_dir / s).glob("*/metrics.json"))]
 
@@ -156,8 +162,7 @@ def plan_sweep(name: str, spec, seeds: list[int], common: list[str], budget: lis
                         f"table pairs must see the same validation scenarios; set it in the profile's common")  # fmt: skip
     kind = "train" if "train" in spec else "eval"
     into = spec.get("into") or name
-    of = spec.get("of")
-    of = [of] if isinstance(of, str) else list(of or [])
+    of = sources(spec)
     use_seeds = seeds if spec.get("seeds") == "all" else seeds[:1]
     grids = _as_grids(spec[kind])
     jobs: list[Job] = []

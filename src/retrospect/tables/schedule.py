@@ -17,7 +17,7 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
 from retrospect.errors import RetrospectError
-from retrospect.tables.plan import Job
+from retrospect.tables.plan import Job, sources
 
 log = logging.getLogger("retrospect.tables")
 
@@ -26,11 +26,6 @@ Unit = tuple[str, int]  # (sweep, seed)
 
 class SweepFailed(RetrospectError, RuntimeError):
     """One or more sweeps failed (their logs are named); the sweeps that did not depend on them have finished."""
-
-
-def sources(spec: dict) -> list[str]:
-    of = spec.get("of")
-    return [of] if isinstance(of, str) else list(of or [])
 
 
 def units(sweeps: dict[str, dict], seeds: list[int], seeds_on_disk: Callable[[str], set[int]]) -> dict[Unit, list[Unit]]:
