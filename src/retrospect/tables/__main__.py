@@ -4,8 +4,8 @@ Stage ``run`` runs the profile's experiments, each sweep as soon as those it tak
 finished (tables/schedule.py): every job is a ``retrospect.train`` / ``retrospect.eval`` run into
 ``<out_dir>/<sweep>/<job>/``, skipped when finished and resumed from its last checkpoint when interrupted, so a rerun
 continues where the last one stopped; each finished run's small files are published to ``results_dir`` (tracked).
-Stage ``collect`` writes
-``<results_dir>/tables.md`` and ``<results_dir>/figures/*.png`` from the published files alone.
+Stage ``collect`` writes ``<results_dir>/tables.md`` and ``<results_dir>/figures/*.png`` from the published files
+alone. Stage ``status`` prints, per sweep and seed, the jobs done and to run or what it waits for, and runs nothing.
 """
 
 from __future__ import annotations
@@ -63,8 +63,7 @@ def main(cfg: DictConfig) -> None:
                         f"({list(cfg.sweeps)})")  # fmt: skip
     sweeps = sweeps_of(cfg)
     if cfg.stage == "status":  # what is done and what waits, nothing runs
-        lines = status(sweeps, **planner(cfg, sweeps, out_dir), is_done=lambda j: (j.run_dir(out_dir) / "metrics.json").is_file())
-        print("\n".join(lines))
+        print("\n".join(status(sweeps, **planner(cfg, sweeps, out_dir), is_done=lambda job: job.finished(out_dir))))
     if cfg.stage in ("run", "all"):
         run_experiments(cfg, sweeps, out_dir, results_dir)
     if cfg.stage in ("collect", "all"):

@@ -47,6 +47,9 @@ class Job:
     def run_dir(self, out_dir: Path) -> Path:
         return out_dir / self.into / self.name
 
+    def finished(self, out_dir: Path) -> bool:
+        return (self.run_dir(out_dir) / "metrics.json").is_file()
+
 
 def _as_grids(value) -> list[list[str]]:
     value = OmegaConf.to_container(value) if isinstance(value, (DictConfig, ListConfig)) else value
@@ -87,6 +90,11 @@ def sources(spec: dict) -> list[str]:
     """The sweeps a sweep takes its predictor or runs from (its ``of``: one name or a list)."""
     of = spec.get("of")
     return [of] if isinstance(of, str) else list(of or [])
+
+
+def sweep_seeds(spec: dict, seeds: list[int]) -> list[int]:
+    """The seeds a sweep trains or evaluates: all of the profile's with ``seeds: all``, else its first."""
+    return list(seeds) if spec.get("seeds") == "all" else list(seeds[:1])
 
 
 def finished_runs(out_dir: Path, sweeps: list[str]) -> list[Path]:
@@ -163,7 +171,7 @@ def plan_sweep(name: str, spec, seeds: list[int], common: list[str], budget: lis
     kind = "train" if "train" in spec else "eval"
     into = spec.get("into") or name
     of = sources(spec)
-    use_seeds = seeds if spec.get("seeds") == "all" else seeds[:1]
+    use_seeds = sweep_seeds(spec, seeds)
     grids = _as_grids(spec[kind])
     jobs: list[Job] = []
     if kind == "eval" and of:  # every finished run of the source sweeps with one of the seeds, same overrides

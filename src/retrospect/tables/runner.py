@@ -37,7 +37,7 @@ def command(job: Job, out_dir: Path) -> list[str]:
 
 def run_job(job: Job, out_dir: Path, threads: int | None) -> Path:
     run_dir = job.run_dir(out_dir)
-    if (run_dir / "metrics.json").is_file():
+    if job.finished(out_dir):
         log.info("done already: %s/%s", job.into, job.name)
         return run_dir
     cmd = command(job, out_dir)

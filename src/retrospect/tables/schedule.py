@@ -17,7 +17,7 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
 from retrospect.errors import RetrospectError
-from retrospect.tables.plan import Job, sources
+from retrospect.tables.plan import Job, sources, sweep_seeds
 
 log = logging.getLogger("retrospect.tables")
 
@@ -47,7 +47,7 @@ def units(sweeps: dict[str, dict], seeds: list[int], seeds_on_disk: Callable[[st
             found = set().union(*(seeds_of[s] if s in sweeps else seeds_on_disk(s) for s in of))
             seeds_of[name] = sorted(found) or seeds[:1]  # none: the unit's planning says what to run first
         else:
-            seeds_of[name] = list(seeds) if spec.get("seeds") == "all" else list(seeds[:1])
+            seeds_of[name] = sweep_seeds(spec, seeds)
         for seed in seeds_of[name]:
             graph[(name, seed)] = [(s, x) for s in of if s in sweeps
                                    for x in ([seed] if seed in seeds_of[s] else seeds_of[s])]  # fmt: skip
@@ -68,11 +68,11 @@ def status(sweeps: dict[str, dict], seeds: list[int], plan: Callable[[str, int],
         except RetrospectError as err:  # a source outside the plan has not run yet
             lines.append(f"{name}, seed {seed}: cannot be planned yet: {err}")
             continue
-        done = [j for j in jobs if is_done(j)]
         todo = [j.name for j in jobs if not is_done(j)]
-        if len(done) == len(jobs):
+        if not todo:
             finished.add((name, seed))
-        lines.append(f"{name}, seed {seed}: {len(done)}/{len(jobs)} done" + (f"; to run: {', '.join(todo)}" if todo else ""))
+        line = f"{name}, seed {seed}: {len(jobs) - len(todo)}/{len(jobs)} done"
+        lines.append(line + (f"; to run: {', '.join(todo)}" if todo else ""))
     return lines
 
 
