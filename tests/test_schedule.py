@@ -112,3 +112,32 @@ def test_status_says_what_is_done_what_runs_next_and_what_waits():
     assert lines == ["converge, seed 0: 1/1 done", "converge, seed 1: 0/1 done; to run: seed=1",
                      "main, seed 0: 1/2 done; to run: head=ret_s,seed=0", "main, seed 1: waits for converge seed 1",
                      "blank, seed 0: waits for main seed 0", "blank, seed 1: waits for main seed 1"]  # fmt: skip
+
+
+def test_units_on_record_are_skipped_unless_a_unit_that_depends_on_them_still_runs():
+    # a new machine: the run directories are gone, the published record stays
+    sweeps = {"physics": {}, "converge": {}, "main": {"of": "converge"}, "blank": {"eval": [], "of": "main"},
+              "budget": {"of": "converge"}}  # fmt: skip
+    names = {"physics": ["cv"], "converge": ["seed=0"], "main": ["head=ret_c", "head=ret_s"], "blank": ["head=ret_c"],
+             "budget": ["epochs=001", "epochs=002"]}  # fmt: skip
+    plan = jobs_of(names)
+
+    def run(record: set[str]) -> list[str]:
+        rec = Recorder(0.01)
+        run_sweeps(sweeps, [0], plan, rec.run, rec.publish, parallel=2, plan_record=plan,
+                   on_record=lambda j: f"{j.into}/{j.name}" in record)  # fmt: skip
+        return sorted(rec.spans)
+
+    everything = {f"{k}/{n}" for k, v in names.items() for n in v}
+    assert run(everything) == []
+    # blank is not on record: main runs again for its checkpoints, and so does converge for main's predictor;
+    # budget's first rung, on record, is not rerun (nothing depends on budget), nor is physics
+    missing = {"blank/head=ret_c", "budget/epochs=002"}
+    assert run(everything - missing) == ["blank/head=ret_c", "budget/epochs=002", "converge/seed=0",
+                                         "main/head=ret_c", "main/head=ret_s"]  # fmt: skip
+    lines = status(sweeps, [0], plan, is_done=lambda j: False, plan_record=plan,
+                   on_record=lambda j: f"{j.into}/{j.name}" in everything - missing)  # fmt: skip
+    assert lines == ["physics, seed 0: on record",
+                     "converge, seed 0: 0/1 done; to run (on record; run again for the units that depend on it): seed=0",
+                     "main, seed 0: waits for converge seed 0", "blank, seed 0: waits for main seed 0",
+                     "budget, seed 0: waits for converge seed 0"]  # fmt: skip

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from retrospect.tables.collect import collect_tables
-from retrospect.tables.plan import Job, PlanError, expand_grid, plan_sweep
+from retrospect.tables.plan import Job, PlanError, Runs, expand_grid, plan_sweep
 from retrospect.tables.stats import PairingError, bootstrap_interval, mean_std, paired_differences
 
 IDS = np.array([f"sumo/val/{i:03d}" for i in range(200)])
@@ -38,16 +38,16 @@ def test_grid_expansion_and_job_names(tmp_path):
         ["experiment=x", "head=ret_c", "B=1"], ["experiment=x", "head=ret_c", "B=2"]]  # fmt: skip
     assert expand_grid(["data.source.network_size=[3,3]"]) == [["data.source.network_size=[3,3]"]]
     jobs = plan_sweep("main", {"train": ["experiment=x", "head=ret_s,ret_c"], "seeds": "all"}, [0, 1], ["c=1"],
-                      ["trainer.max_epochs=2"], tmp_path)  # fmt: skip
+                      ["trainer.max_epochs=2"], Runs(tmp_path))  # fmt: skip
     assert [j.name for j in jobs] == ["head=ret_s,seed=0", "head=ret_s,seed=1", "head=ret_c,seed=0", "head=ret_c,seed=1"]
     assert jobs[1].overrides == ["experiment=x", "head=ret_s", "seed=1", "c=1", "trainer.max_epochs=2"]
     with pytest.raises(PlanError, match="exactly one of train/eval"):
-        plan_sweep("bad", {"train": [], "eval": []}, [0], [], [], tmp_path)
+        plan_sweep("bad", {"train": [], "eval": []}, [0], [], [], Runs(tmp_path))
 
 
 def test_two_stage_sweeps_take_the_same_seeds_baseline_and_its_ladder(tmp_path):
     with pytest.raises(PlanError, match="head=none run with seed=0"):
-        plan_sweep("main", {"train": ["head=ret_c"], "of": "converge"}, [0], [], [], tmp_path)
+        plan_sweep("main", {"train": ["head=ret_c"], "of": "converge"}, [0], [], [], Runs(tmp_path))
     for seed in (0, 1):
         d = write_run(tmp_path, "converge", f"seed={seed}", "none", [1, 1, 1], seed=seed,
                       checkpoint=f"/moved/epoch{seed}.ckpt")  # fmt: skip
@@ -55,21 +55,21 @@ def test_two_stage_sweeps_take_the_same_seeds_baseline_and_its_ladder(tmp_path):
         (d / "checkpoints" / f"epoch{seed}.ckpt").write_bytes(b"x")  # found beside its metrics.json after a move
         for e in range(3):
             (d / "checkpoints" / "ladder" / f"epoch{e:03d}.ckpt").write_bytes(b"x")
-    jobs = plan_sweep("main", {"train": ["head=ret_c"], "of": "converge", "seeds": "all"}, [0, 1], [], [], tmp_path)
+    jobs = plan_sweep("main", {"train": ["head=ret_c"], "of": "converge", "seeds": "all"}, [0, 1], [], [], Runs(tmp_path))
     assert [j.name for j in jobs] == ["head=ret_c,seed=0", "head=ret_c,seed=1"]
     assert f"system.predictor_checkpoint='{tmp_path}/converge/seed=1/checkpoints/epoch1.ckpt'" in jobs[1].overrides
     rungs = plan_sweep("budget", {"train": ["head=ret_s,ret_c"], "of": "converge", "rungs": [1, 2, 8]}, [0, 1], [],
-                       [], tmp_path)  # fmt: skip
+                       [], Runs(tmp_path))  # fmt: skip
     # rung 8 is beyond the ladder (the baseline stopped earlier): skipped; one baseline evaluation per rung
     assert [(j.kind, j.name) for j in rungs] == [
         ("eval", "epochs=001,head=none,seed=0"), ("train", "epochs=001,head=ret_s,seed=0"),
         ("eval", "epochs=002,head=none,seed=0"), ("train", "epochs=002,head=ret_s,seed=0"),
         ("train", "epochs=001,head=ret_c,seed=0"), ("train", "epochs=002,head=ret_c,seed=0")]  # fmt: skip
     assert any(o.endswith("ladder/epoch001.ckpt'") for o in rungs[3].overrides)
-    evals = plan_sweep("ood", {"eval": ["eval=ood"], "of": ["converge"]}, [0, 1], [], [], tmp_path)
+    evals = plan_sweep("ood", {"eval": ["eval=ood"], "of": ["converge"]}, [0, 1], [], [], Runs(tmp_path))
     assert [j.name for j in evals] == ["seed=0", "seed=1"] and "seed=1" in evals[1].overrides
     # the scheduler plans seed by seed: an evaluation unit takes the source runs of its seed only
-    assert [j.name for j in plan_sweep("ood", {"eval": ["eval=ood"], "of": ["converge"]}, [1], [], [], tmp_path)] == ["seed=1"]
+    assert [j.name for j in plan_sweep("ood", {"eval": ["eval=ood"], "of": ["converge"]}, [1], [], [], Runs(tmp_path))] == ["seed=1"]
 
 
 def test_a_sweep_can_start_from_a_rung_of_a_baseline_still_training(tmp_path):
@@ -77,20 +77,48 @@ def test_a_sweep_can_start_from_a_rung_of_a_baseline_still_training(tmp_path):
     ladder.mkdir(parents=True)  # no metrics.json: the baseline is still training
     (ladder / "epoch008.ckpt").write_bytes(b"x")
     spec = {"train": ["experiment=w", "head=none,ret_c"], "of": "converge", "from_epoch": 9}
-    jobs = plan_sweep("warm", spec, [0], [], ["trainer.max_epochs=2"], tmp_path)
+    jobs = plan_sweep("warm", spec, [0], [], ["trainer.max_epochs=2"], Runs(tmp_path))
     assert [j.name for j in jobs] == ["head=none,seed=0", "head=ret_c,seed=0"]  # no rung evaluation: both train
     assert jobs[0].overrides[-1] == f"system.predictor_checkpoint='{ladder / 'epoch008.ckpt'}'"
     with pytest.raises(PlanError, match="no checkpoint after 12 epochs"):
-        plan_sweep("warm", {**spec, "from_epoch": 12}, [0], [], [], tmp_path)
+        plan_sweep("warm", {**spec, "from_epoch": 12}, [0], [], [], Runs(tmp_path))
     with pytest.raises(PlanError, match="head=none run with seed=1"):
-        plan_sweep("warm", spec, [1], [], [], tmp_path)
+        plan_sweep("warm", spec, [1], [], [], Runs(tmp_path))
+
+
+def test_the_published_record_names_a_sweeps_jobs_without_the_run_directories(tmp_path):
+    # a new machine: the runs are gone, their published files (metrics.json, curve.csv; no checkpoints) are tracked
+    record = tmp_path / "results"
+    d = write_run(record, "converge", "seed=0", "none", [1, 1, 1], checkpoint="/gone/epoch9.ckpt")
+    (d / "curve.csv").write_text("epoch,val/minADE\n" + "".join(f"{e},1.0\n" for e in range(3)))
+    budget = {"train": ["head=ret_c"], "of": "converge", "rungs": [1, 2, 8]}
+    names = [j.name for j in plan_sweep("budget", budget, [0], [], [], Runs(record, published=True))]
+    assert names == ["epochs=001,head=none,seed=0", "epochs=001,head=ret_c,seed=0",
+                     "epochs=002,head=none,seed=0", "epochs=002,head=ret_c,seed=0"]  # fmt: skip
+    main = plan_sweep("main", {"train": ["head=ret_c"], "of": "converge"}, [0], [], [], Runs(record, published=True))
+    assert [j.name for j in main] == ["head=ret_c,seed=0"]
+    with pytest.raises(PlanError, match=r"checkpoint /gone/epoch9.ckpt of .* is gone"):  # to run, it needs the checkpoint
+        plan_sweep("main", {"train": ["head=ret_c"], "of": "converge"}, [0], [], [], Runs(record))
+
+
+def test_a_run_published_again_with_other_numbers_is_reported(tmp_path, caplog):
+    from retrospect.tables.runner import publish
+
+    out, results = tmp_path / "out", tmp_path / "results"
+    run = write_run(out, "main", "head=ret_c,seed=0", "ret_c", [1.0, 0.9, 0.8])
+    publish(run, out, results)
+    (run / "metrics.json").write_text((run / "metrics.json").read_text().replace("0.8", "0.7"))
+    with caplog.at_level("WARNING", logger="retrospect.tables"):
+        publish(run, out, results)
+    assert "reran with other numbers than its record: minADE [1.0, 0.9, 0.7], was [1.0, 0.9, 0.8]" in caplog.text
+    assert json.loads((results / "main" / "head=ret_c,seed=0" / "metrics.json").read_text())["minADE"][-1] == 0.7
 
 
 def test_a_training_budget_may_not_change_the_validation_set(tmp_path):
     # evaluations of a sweep's checkpoints get only the common overrides: a validation limit in a budget would
     # pair runs over different scenarios (found in the quick profile's Argoverse-like sweeps)
     with pytest.raises(PlanError, match="set it in the profile's common"):
-        plan_sweep("converge_av", {"train": ["experiment=sumo_av_converge"]}, [0], [], ["data.limit_val=200"], tmp_path)
+        plan_sweep("converge_av", {"train": ["experiment=sumo_av_converge"]}, [0], [], ["data.limit_val=200"], Runs(tmp_path))
 
 
 def test_finished_jobs_are_skipped_and_train_jobs_resume(tmp_path, monkeypatch):

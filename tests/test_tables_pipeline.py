@@ -1,5 +1,6 @@
 """`python -m retrospect.tables profile=smoke` end to end: every job runs, every table and figure is written from the
-published metrics.json files, a rerun skips everything, and stage=collect works from the results folder alone."""
+published metrics.json files, a rerun skips everything on record (also on a new machine, where the run directories
+are gone), and stage=collect works from the results folder alone."""
 
 from __future__ import annotations
 
@@ -45,19 +46,25 @@ def test_smoke_profile_writes_every_table_and_figure(tmp_path):
                             "buffer.png", "ood_per_step.png"}  # fmt: skip
     assert min(figures.values()) > 5000
 
-    # a rerun finds every job finished and runs nothing
+    # a rerun finds every job on record and runs nothing
     stamps = {p: p.stat().st_mtime_ns for p in (tmp_path / "out").glob("*/*/metrics.json")}
     again = tables(tmp_path)
-    assert "done already" in again.stderr + again.stdout
-    assert stamps == {p: p.stat().st_mtime_ns for p in (tmp_path / "out").glob("*/*/metrics.json")}
-    # and stage=status says so, sweep by sweep, without running anything
-    lines = [ln for ln in tables(tmp_path, "stage=status").stdout.splitlines() if ", seed " in ln]
-    assert {ln.split(",")[0] for ln in lines} == sweeps
-    assert all(re.fullmatch(r"\w+, seed 0: (\d+)/\1 done", ln) for ln in lines), lines
+    assert sorted(re.findall(r"sweep (\w+), seed 0: on record", again.stdout + again.stderr)) == sorted(sweeps)
     assert stamps == {p: p.stat().st_mtime_ns for p in (tmp_path / "out").glob("*/*/metrics.json")}
 
     # a fresh clone has only the published results: collect rebuilds the same tables from them
     shutil.rmtree(tmp_path / "out")
+    def status() -> list[str]:
+        return [ln for ln in tables(tmp_path, "stage=status").stdout.splitlines() if ", seed " in ln]
+
+    assert status() == [f"{s}, seed 0: on record" for s in ["physics", "converge", "main", "blank", "budget", "buffer", "ood"]]
+    # one evaluation missing from the record: what it evaluates must run again, and what that was trained from
+    shutil.move(results / "blank", tmp_path / "blank")
+    lines = status()
+    assert "physics, seed 0: on record" in lines and "budget, seed 0: on record" in lines
+    assert "converge, seed 0: 0/1 done; to run (on record; run again for the units that depend on it): seed=0" in lines
+    assert "main, seed 0: waits for converge seed 0" in lines and "blank, seed 0: waits for main seed 0" in lines
+    shutil.move(tmp_path / "blank", results / "blank")
     before = text
     tables(tmp_path, "stage=collect")
     assert (results / "tables.md").read_text().split("\n", 3)[3] == before.split("\n", 3)[3]

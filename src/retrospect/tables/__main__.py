@@ -19,7 +19,7 @@ from omegaconf import DictConfig, OmegaConf
 from retrospect.cli_errors import report_named_errors
 from retrospect.config.schema import project_root, register_configs
 from retrospect.tables.collect import collect_tables
-from retrospect.tables.plan import PlanError, finished_runs, plan_sweep, run_seed
+from retrospect.tables.plan import PlanError, Runs, plan_sweep, run_seed
 from retrospect.tables.runner import job_threads, publish, run_job
 from retrospect.tables.schedule import run_sweeps, status
 
@@ -33,21 +33,24 @@ def sweeps_of(cfg: DictConfig) -> dict:
     return {n: OmegaConf.to_container(sweeps[n]) for n in cfg.profile.experiments}
 
 
-def planner(cfg: DictConfig, sweeps: dict, out_dir: Path) -> dict:
-    """The arguments the scheduler shares between ``run`` and ``status``: seeds, the plan of a unit, the runs on disk."""
+def planner(cfg: DictConfig, sweeps: dict, out_dir: Path, results_dir: Path) -> dict:
+    """The arguments the scheduler shares between ``run`` and ``status``: seeds, the plan of a unit from the run
+    directories and from the published record, which jobs are on record, the seeds of the runs there."""
     budgets = OmegaConf.to_container(cfg.profile.overrides) or {}
+    local, record = Runs(out_dir), Runs(results_dir, published=True)
 
-    def plan(name: str, seed: int) -> list:
-        return plan_sweep(name, sweeps[name], [seed], list(cfg.profile.common), budgets.get(name, []), out_dir)
+    def planned_from(runs: Runs):
+        return lambda name, seed: plan_sweep(name, sweeps[name], [seed], list(cfg.profile.common), budgets.get(name, []), runs)
 
-    return {"seeds": list(cfg.profile.seeds), "plan": plan,
-            "seeds_on_disk": lambda sweep: {run_seed(d) for d in finished_runs(out_dir, [sweep])}}  # fmt: skip
+    return {"seeds": list(cfg.profile.seeds), "plan": planned_from(local), "plan_record": planned_from(record),
+            "on_record": lambda job: job.finished(results_dir),
+            "seeds_on_disk": lambda sweep: {run_seed(d) for runs in (local, record) for d in runs.finished([sweep])}}  # fmt: skip
 
 
 def run_experiments(cfg: DictConfig, sweeps: dict, out_dir: Path, results_dir: Path) -> None:
     """Every sweep of the profile, seed by seed, each once the runs it depends on have finished (tables/schedule.py)."""
     threads = job_threads(cfg.parallel)
-    run_sweeps(sweeps, **planner(cfg, sweeps, out_dir), run_job=lambda job: run_job(job, out_dir, threads),
+    run_sweeps(sweeps, **planner(cfg, sweeps, out_dir, results_dir), run_job=lambda job: run_job(job, out_dir, threads),
                publish=lambda run_dir: publish(run_dir, out_dir, results_dir), parallel=cfg.parallel)
 
 
@@ -63,7 +66,7 @@ def main(cfg: DictConfig) -> None:
                         f"({list(cfg.sweeps)})")  # fmt: skip
     sweeps = sweeps_of(cfg)
     if cfg.stage == "status":  # what is done and what waits, nothing runs
-        print("\n".join(status(sweeps, **planner(cfg, sweeps, out_dir), is_done=lambda job: job.finished(out_dir))))
+        print("\n".join(status(sweeps, **planner(cfg, sweeps, out_dir, results_dir), is_done=lambda job: job.finished(out_dir))))
     if cfg.stage in ("run", "all"):
         run_experiments(cfg, sweeps, out_dir, results_dir)
     if cfg.stage in ("collect", "all"):

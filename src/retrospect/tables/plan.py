@@ -14,7 +14,8 @@ A sweep is a mapping (``conf/tables.yaml`` documents the keys):
 * ``seeds: all`` runs every seed of the profile (default: the first only); ``into``: the directory (default: name).
 
 Job names are the swept overrides (``head=ret_c,seed=0``; ``epochs=4,...`` on a rung), so a job's directory is
-known before it runs: a finished one (its ``metrics.json``) is skipped, an interrupted one resumes.
+known before it runs: a finished one (its ``metrics.json``) is skipped, an interrupted one resumes. The sources are
+looked up in ``Runs``: the run directories, or the published record, which names the same jobs without checkpoints.
 """
 
 from __future__ import annotations
@@ -97,69 +98,84 @@ def sweep_seeds(spec: dict, seeds: list[int]) -> list[int]:
     return list(seeds) if spec.get("seeds") == "all" else list(seeds[:1])
 
 
-def finished_runs(out_dir: Path, sweeps: list[str]) -> list[Path]:
-    return [m.parent for s in sweeps for m in sorted((out_dir / s).glob("*/metrics.json"))]
-
-
 def run_seed(run_dir: Path) -> int:
     return json.loads((run_dir / "metrics.json").read_text()).get("seed", 0)
 
 
-def checkpoint_of(run_dir: Path) -> Path:
-    """The checkpoint a run's metrics.json names (best by val/minADE), also when the run directory has moved."""
-    ckpt = json.loads((run_dir / "metrics.json").read_text()).get("checkpoint")
-    if not ckpt:
-        raise PlanError(f"{run_dir}/metrics.json names no checkpoint; rerun that training")
-    path = Path(ckpt)
-    if not path.is_file():
+@dataclass(frozen=True)
+class Runs:
+    """Where a plan looks up the runs its sweeps take their predictor from or evaluate.
+
+    ``Runs(out_dir)``: the run directories with their checkpoints, what a job needs to run. ``Runs(results_dir,
+    published=True)``: the published record (metrics.json, curve.csv; no checkpoints), enough to name a sweep's jobs
+    and tell whether all are on record, on a machine where the run directories are gone.
+    """
+
+    root: Path
+    published: bool = False
+
+    def finished(self, sweeps: list[str]) -> list[Path]:
+        return [m.parent for s in sweeps for m in sorted((self.root / s).glob("*/metrics.json"))]
+
+    def checkpoint(self, run_dir: Path) -> Path:
+        """The checkpoint a run's metrics.json names (best by val/minADE), also when the run directory has moved."""
+        ckpt = json.loads((run_dir / "metrics.json").read_text()).get("checkpoint")
+        if not ckpt:
+            raise PlanError(f"{run_dir}/metrics.json names no checkpoint; rerun that training")
+        path = Path(ckpt)
+        if self.published or path.is_file():
+            return path
         path = run_dir / "checkpoints" / path.name
-    if not path.is_file():
-        raise PlanError(f"checkpoint {ckpt} of {run_dir} is gone (also not in {path.parent}); rerun that training")
-    return path
+        if not path.is_file():
+            raise PlanError(f"checkpoint {ckpt} of {run_dir} is gone (also not in {path.parent}); rerun that training")
+        return path
+
+    def baseline(self, sweeps: list[str], seed: int) -> Path:
+        """The single finished ``head=none`` run with this seed under the given sweep directories."""
+        runs = [d for d in self.finished(sweeps)
+                if json.loads((d / "metrics.json").read_text())["head"] == "none" and run_seed(d) == seed]  # fmt: skip
+        if len(runs) != 1:
+            raise PlanError(f"expected one finished head=none run with seed={seed} under "
+                            f"{[str(self.root / s) for s in sweeps]} to take the predictor from, found {len(runs)}; "
+                            f"run sweep {sweeps} first")  # fmt: skip
+        return runs[0]
+
+    def ladder_run(self, sweeps: list[str], seed: int) -> Path:
+        """The ``head=none`` run with this seed whose ladder checkpoints a sweep reads: the finished one, else the one
+        still training (its directory named by the seed alone, as a sweep without swept keys names it)."""
+        try:
+            return self.baseline(sweeps, seed)
+        except PlanError:
+            training = [d for s in sweeps if ((d := self.root / s / f"seed={seed}") / "checkpoints" / "ladder").is_dir()]
+            if len(training) != 1 or self.published:
+                raise
+            return training[0]
+
+    def ladder(self, run_dir: Path, epochs: int) -> Path | None:
+        """The checkpoint after ``epochs`` epochs (ModelCheckpoint names epochs from 0), None if the run stopped
+        before (on record: its published curve has fewer epochs)."""
+        path = run_dir / "checkpoints" / "ladder" / f"epoch{epochs - 1:03d}.ckpt"
+        if self.published:
+            curve = run_dir / "curve.csv"
+            trained = len(curve.read_text().splitlines()) - 1 if curve.is_file() else 0
+            return path if epochs <= trained else None
+        return path if path.is_file() else None
+
+    def start_checkpoint(self, name: str, spec: dict, of: list[str], seed: int) -> Path:
+        """The predictor a sweep's jobs start from: the ``of`` run's best checkpoint, or (``from_epoch``) its ladder's."""
+        if "from_epoch" not in spec:
+            return self.checkpoint(self.baseline(of, seed))
+        base = self.ladder_run(of, seed)
+        ckpt = self.ladder(base, int(spec["from_epoch"]))
+        if ckpt is None:
+            raise PlanError(f"sweep '{name}': {base} has no checkpoint after {spec['from_epoch']} epochs "
+                            f"(checkpoints/ladder/) yet; let it train that far first")  # fmt: skip
+        return ckpt
 
 
-def baseline_run(out_dir: Path, sweeps: list[str], seed: int) -> Path:
-    """The single finished ``head=none`` run with this seed under the given sweep directories."""
-    runs = [d for d in finished_runs(out_dir, sweeps)
-            if json.loads((d / "metrics.json").read_text())["head"] == "none" and run_seed(d) == seed]  # fmt: skip
-    if len(runs) != 1:
-        raise PlanError(f"expected one finished head=none run with seed={seed} under {[str(out_dir / s) for s in sweeps]} "
-                        f"to take the predictor from, found {len(runs)}; run sweep {sweeps} first")  # fmt: skip
-    return runs[0]
-
-
-def ladder_run(out_dir: Path, sweeps: list[str], seed: int) -> Path:
-    """The ``head=none`` run with this seed whose ladder checkpoints a sweep reads: the finished one, else the one
-    still training (its directory named by the seed alone, as a sweep without swept keys names it)."""
-    try:
-        return baseline_run(out_dir, sweeps, seed)
-    except PlanError:
-        training = [d for s in sweeps if ((d := out_dir / s / f"seed={seed}") / "checkpoints" / "ladder").is_dir()]
-        if len(training) != 1:
-            raise
-        return training[0]
-
-
-def ladder_checkpoint(run_dir: Path, epochs: int) -> Path | None:
-    """The checkpoint after ``epochs`` epochs (ModelCheckpoint names epochs from 0), None if the run stopped before."""
-    path = run_dir / "checkpoints" / "ladder" / f"epoch{epochs - 1:03d}.ckpt"
-    return path if path.is_file() else None
-
-
-def start_checkpoint(name: str, spec: dict, out_dir: Path, of: list[str], seed: int) -> Path:
-    """The predictor a sweep's jobs start from: the ``of`` run's best checkpoint, or (``from_epoch``) its ladder's."""
-    if "from_epoch" not in spec:
-        return checkpoint_of(baseline_run(out_dir, of, seed))
-    base = ladder_run(out_dir, of, seed)
-    ckpt = ladder_checkpoint(base, int(spec["from_epoch"]))
-    if ckpt is None:
-        raise PlanError(f"sweep '{name}': {base} has no checkpoint after {spec['from_epoch']} epochs "
-                        f"(checkpoints/ladder/) yet; let it train that far first")  # fmt: skip
-    return ckpt
-
-
-def plan_sweep(name: str, spec, seeds: list[int], common: list[str], budget: list[str], out_dir: Path) -> list[Job]:
-    """The jobs of one sweep; the profile's ``common`` overrides go to every job, its ``budget`` to training jobs."""
+def plan_sweep(name: str, spec, seeds: list[int], common: list[str], budget: list[str], runs: Runs) -> list[Job]:
+    """The jobs of one sweep, their sources looked up in ``runs``; the profile's ``common`` overrides go to every job,
+    its ``budget`` to training jobs."""
     spec = OmegaConf.to_container(spec) if isinstance(spec, DictConfig) else dict(spec)
     unknown = set(spec) - SWEEP_KEYS
     if unknown or ("train" in spec) == ("eval" in spec):
@@ -176,9 +192,9 @@ def plan_sweep(name: str, spec, seeds: list[int], common: list[str], budget: lis
     jobs: list[Job] = []
     if kind == "eval" and of:  # every finished run of the source sweeps with one of the seeds, same overrides
         (grid,) = grids
-        for run_dir in finished_runs(out_dir, of):
+        for run_dir in runs.finished(of):
             if (seed := run_seed(run_dir)) in seeds:
-                ckpt = checkpoint_of(run_dir)
+                ckpt = runs.checkpoint(run_dir)
                 jobs.append(Job("eval", into, run_dir.name, [f"ckpt_path='{ckpt}'", *grid, f"seed={seed}", *common]))
         if not jobs:
             raise PlanError(f"sweep '{name}': no finished runs with seed in {seeds} under {of} to evaluate; "
@@ -193,13 +209,13 @@ def plan_sweep(name: str, spec, seeds: list[int], common: list[str], budget: lis
                     jobs.append(Job(kind, into, job_name(point, swept, seed), overrides))
                     continue
                 if "rungs" not in spec:
-                    ckpt = start_checkpoint(name, spec, out_dir, of, seed)
+                    ckpt = runs.start_checkpoint(name, spec, of, seed)
                     jobs.append(Job(kind, into, job_name(point, swept, seed),
                                     [*overrides, f"system.predictor_checkpoint='{ckpt}'"]))  # fmt: skip
                     continue
-                base = baseline_run(out_dir, of, seed)
+                base = runs.baseline(of, seed)
                 for epochs in spec["rungs"]:
-                    ckpt = ladder_checkpoint(base, int(epochs))
+                    ckpt = runs.ladder(base, int(epochs))
                     if ckpt is None:
                         continue  # the baseline converged before this rung (said in the table's caption)
                     rung = f"epochs={int(epochs):03d}"

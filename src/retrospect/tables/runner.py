@@ -8,6 +8,7 @@ and the validation curve (curve.csv).
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 import shutil
@@ -79,6 +80,10 @@ def publish(run_dir: Path, out_dir: Path, results_dir: Path) -> Path:
     """Copy a finished run's small files to ``results_dir`` under the same relative path."""
     target = results_dir / run_dir.relative_to(out_dir)
     target.mkdir(parents=True, exist_ok=True)
+    if (target / "metrics.json").is_file():  # run again on a new machine: the record should not change
+        before, now = (json.loads((d / "metrics.json").read_text())["minADE"] for d in (target, run_dir))
+        if before != now:
+            log.warning("%s reran with other numbers than its record: minADE %s, was %s", run_dir, now, before)
     for source, name in PUBLISHED.items():
         if (run_dir / source).is_file():
             shutil.copyfile(run_dir / source, target / name)

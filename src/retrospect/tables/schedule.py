@@ -6,6 +6,10 @@ So on 2 cores the SUMO chain (converge -> main -> blank, ...) trains beside the 
 chains, and seed 0's main table starts once seed 0's baseline has converged, while seeds 1 and 2 still train.
 Where several jobs wait for a slot, the earlier sweep of the profile goes first. A failed unit stops only the units
 that depend on it; the others finish, then the failures are raised together.
+
+A machine keeps its run directories only for a while; the published record (``results_dir``, tracked) stays. So a
+job on record is not run again, unless a unit that depends on its unit still has to run: then the checkpoints are
+needed, and the unit runs again (the same seed and code give the same numbers; ``publish`` says if they differ).
 """
 
 from __future__ import annotations
@@ -13,6 +17,7 @@ from __future__ import annotations
 import logging
 import threading
 from collections.abc import Callable
+from collections import defaultdict
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
@@ -54,11 +59,43 @@ def units(sweeps: dict[str, dict], seeds: list[int], seeds_on_disk: Callable[[st
     return graph
 
 
+def nothing_on_record(name: str, seed: int) -> list[Job]:
+    return []
+
+
+def settled(graph: dict[Unit, list[Unit]], plan_record: Callable[[str, int], list[Job]],
+            on_record: Callable[[Job], bool]) -> tuple[set[Unit], set[Unit]]:
+    """The units with nothing to run (every job on record, and so is every unit that depends on them), and the units
+    that must run again although on record, because a unit that depends on them still runs (needs their checkpoints)."""
+    dependants: dict[Unit, list[Unit]] = defaultdict(list)
+    for unit, deps in graph.items():
+        for dep in deps:
+            dependants[dep].append(unit)
+    done, rerun = set(), set()
+    for unit in reversed(list(graph)):  # dependants come later in the graph
+        if any(d not in done for d in dependants[unit]):
+            rerun.add(unit)
+            continue
+        try:
+            jobs = plan_record(*unit)
+        except RetrospectError:  # its sources are not on record either
+            continue
+        if jobs and all(on_record(j) for j in jobs):
+            done.add(unit)
+    return done, rerun
+
+
 def status(sweeps: dict[str, dict], seeds: list[int], plan: Callable[[str, int], list[Job]],
-           is_done: Callable[[Job], bool], seeds_on_disk: Callable[[str], set[int]] = lambda sweep: set()) -> list[str]:
+           is_done: Callable[[Job], bool], seeds_on_disk: Callable[[str], set[int]] = lambda sweep: set(),
+           plan_record: Callable[[str, int], list[Job]] = nothing_on_record,
+           on_record: Callable[[Job], bool] = lambda job: False) -> list[str]:  # fmt: skip
     """Per unit, one line: its finished and total jobs, or what it waits for; nothing runs (``stage=status``)."""
-    graph, finished, lines = units(sweeps, seeds, seeds_on_disk), set(), []
+    graph, lines = units(sweeps, seeds, seeds_on_disk), []
+    finished, rerun = settled(graph, plan_record, on_record)
     for (name, seed), deps in graph.items():
+        if (name, seed) in finished:
+            lines.append(f"{name}, seed {seed}: on record")
+            continue
         waiting = [f"{d} seed {x}" for d, x in deps if (d, x) not in finished]
         if waiting:
             lines.append(f"{name}, seed {seed}: waits for {', '.join(waiting)}")
@@ -68,11 +105,12 @@ def status(sweeps: dict[str, dict], seeds: list[int], plan: Callable[[str, int],
         except RetrospectError as err:  # a source outside the plan has not run yet
             lines.append(f"{name}, seed {seed}: cannot be planned yet: {err}")
             continue
-        todo = [j.name for j in jobs if not is_done(j)]
+        todo = [j for j in jobs if not is_done(j) and ((name, seed) in rerun or not on_record(j))]
         if not todo:
             finished.add((name, seed))
         line = f"{name}, seed {seed}: {len(jobs) - len(todo)}/{len(jobs)} done"
-        lines.append(line + (f"; to run: {', '.join(todo)}" if todo else ""))
+        again = " (on record; run again for the units that depend on it)" if any(map(on_record, todo)) else ""
+        lines.append(line + (f"; to run{again}: {', '.join(j.name for j in todo)}" if todo else ""))
     return lines
 
 
@@ -99,9 +137,13 @@ class Slots:
 
 def run_sweeps(sweeps: dict[str, dict], seeds: list[int], plan: Callable[[str, int], list[Job]],
                run_job: Callable[[Job], Path], publish: Callable[[Path], object], parallel: int,
-               seeds_on_disk: Callable[[str], set[int]] = lambda sweep: set()) -> None:  # fmt: skip
-    """Plan each unit once its dependencies are done, run its jobs on the shared slots, publish each finished run."""
+               seeds_on_disk: Callable[[str], set[int]] = lambda sweep: set(),
+               plan_record: Callable[[str, int], list[Job]] = nothing_on_record,
+               on_record: Callable[[Job], bool] = lambda job: False) -> None:  # fmt: skip
+    """Plan each unit once its dependencies are done, run its jobs on the shared slots, publish each finished run;
+    units on record are skipped (``settled``)."""
     graph = units(sweeps, seeds, seeds_on_disk)
+    finished, rerun = settled(graph, plan_record, on_record)
     order = {name: i for i, name in enumerate(sweeps)}
     slots = Slots(max(1, parallel))
     done: dict[Unit, Future] = {}
@@ -110,8 +152,13 @@ def run_sweeps(sweeps: dict[str, dict], seeds: list[int], plan: Callable[[str, i
         for dep in graph[(name, seed)]:
             if done[dep].exception() is not None:
                 raise SweepFailed(f"sweep '{name}' seed {seed} not run: sweep '{dep[0]}' seed {dep[1]} it depends on failed")
-        jobs = plan(name, seed)
-        log.info("sweep %s, seed %d: %d jobs", name, seed, len(jobs))
+        if (name, seed) in finished:
+            log.info("sweep %s, seed %d: on record", name, seed)
+            return
+        planned = plan(name, seed)
+        jobs = [j for j in planned if (name, seed) in rerun or not on_record(j)]
+        log.info("sweep %s, seed %d: %d jobs (%d on record: %s)", name, seed, len(jobs), sum(map(on_record, planned)),
+                 "run again for the units that depend on them" if (name, seed) in rerun else "skipped")  # fmt: skip
         errors = []
         with ThreadPoolExecutor(max_workers=len(jobs) or 1) as pool:  # each job waits for a slot by its priority
             futures = [(job, pool.submit(slots.run, (order[name], seed, i), run_job, job)) for i, job in enumerate(jobs)]
