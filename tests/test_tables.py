@@ -69,7 +69,8 @@ def test_two_stage_sweeps_take_the_same_seeds_baseline_and_its_ladder(tmp_path):
     evals = plan_sweep("ood", {"eval": ["eval=ood"], "of": ["converge"]}, [0, 1], [], [], Runs(tmp_path))
     assert [j.name for j in evals] == ["seed=0", "seed=1"] and "seed=1" in evals[1].overrides
     # the scheduler plans seed by seed: an evaluation unit takes the source runs of its seed only
-    assert [j.name for j in plan_sweep("ood", {"eval": ["eval=ood"], "of": ["converge"]}, [1], [], [], Runs(tmp_path))] == ["seed=1"]
+    seed1 = plan_sweep("ood", {"eval": ["eval=ood"], "of": ["converge"]}, [1], [], [], Runs(tmp_path))
+    assert [j.name for j in seed1] == ["seed=1"]
 
 
 def test_a_sweep_can_start_from_a_rung_of_a_baseline_still_training(tmp_path):
