@@ -7,6 +7,7 @@
 #   rungs: [epochs]  with of: the predictor after each of these epochs (the baseline's checkpoints/ladder/)
 #   from_epoch: N    with of: every job starts from the predictor after N epochs (frozen or warm start: the experiment says)
 #   seeds: all       every seed of the profile (default: its first seed only)
+#   threads: N       torch threads per training job (default 1): fixed here, since a CPU training's numbers depend on it
 #   table: main | curve | budget | buffer | physics; title; baseline_from: sweeps whose head=none runs a table
 #   without its own baseline compares with; reference: the in-distribution sweeps of an OOD table
 # The profile (conf/profile/) picks the experiments, seeds and budgets; runs go to out_dir (not tracked), their
@@ -20,7 +21,7 @@ defaults:
 stage: all  # run | collect | all | status (per sweep and seed: jobs done, to run, or what it waits for; runs nothing)
 out_dir: ${paths.root}/outputs/tables/${profile.name}
 results_dir: ${paths.root}/results/${profile.name}
-parallel: ${profile.parallel}  # jobs at once (the cores are split between them: each gets cores / parallel threads)
+cores: ${profile.cores}  # the cores the jobs share: a job starts once its sweep's threads (default 1) are free
 
 sweeps:
   # ---- SUMO, nuScenes-like (2 Hz, R=7, K=5), LAformer nuScenes preset (paper Table I) ----
@@ -29,6 +30,7 @@ sweeps:
     table: physics
     title: "Physics references on the SUMO validation set (nothing trained)"
   converge:
+    threads: 2  # the chain waits for it: both cores (its numbers are those of 2 threads)
     train: ["experiment=sumo_converge"]
     seeds: all
     table: curve
@@ -87,6 +89,7 @@ sweeps:
     title: "Diagnostic: every agent that leads the target at some frame missed in every step (how much the leader is used)"
   # ---- SUMO with dense single-lane car-following (data=sumo_dense): where the leader matters ----
   converge_dense:
+    threads: 2  # the chain waits for it: both cores (its numbers are those of 2 threads)
     train: ["experiment=sumo_converge", "data=sumo_dense"]
     table: curve
     title: "Converged baseline on dense single-lane SUMO traffic (data=sumo_dense)"
@@ -111,6 +114,7 @@ sweeps:
     table: physics
     title: "Physics references on the Argoverse-like SUMO validation set"
   converge_av:
+    threads: 2  # the chain waits for it: both cores (its numbers are those of 2 threads)
     train: ["experiment=sumo_av_converge"]
     table: curve
     title: "Converged baseline, Argoverse-like SUMO profile (experiment=sumo_av_converge)"
@@ -130,6 +134,7 @@ sweeps:
     table: physics
     title: "Physics references on the INTERACTION validation recordings"
   converge_interaction:
+    threads: 2  # the chain waits for it: both cores (its numbers are those of 2 threads)
     train: ["experiment=interaction_converge"]
     table: curve
     title: "Converged baseline, INTERACTION (experiment=interaction_converge)"

@@ -46,7 +46,7 @@ def test_a_sweep_waits_for_its_sources_while_independent_sweeps_run_beside_them(
     sweeps = {"converge": {}, "main": {"of": "converge"}, "blank": {"eval": [], "of": ["main"]}, "physics_av": {}}
     names = {"converge": ["seed=0"], "main": ["head=ret_c", "head=ret_s"], "blank": ["head=ret_c"], "physics_av": ["a", "b"]}
     rec = Recorder()
-    run_sweeps(sweeps, [0], jobs_of(names), rec.run, rec.publish, parallel=2)
+    run_sweeps(sweeps, [0], jobs_of(names), rec.run, rec.publish, cores=2)
     s = rec.spans
     assert min(s["main/head=ret_c"][0], s["main/head=ret_s"][0]) >= s["converge/seed=0"][1]
     assert s["blank/head=ret_c"][0] >= max(s["main/head=ret_c"][1], s["main/head=ret_s"][1])
@@ -66,7 +66,7 @@ def test_each_seed_goes_on_once_its_own_baseline_is_done():
     rec = Recorder()
     slow = rec.run
     rec.run = lambda job: (time.sleep(0.3) if job.name == "seed=1" else None, slow(job))[1]
-    run_sweeps(sweeps, [0, 1], jobs_of(names), rec.run, rec.publish, parallel=2)
+    run_sweeps(sweeps, [0, 1], jobs_of(names), rec.run, rec.publish, cores=2)
     s = rec.spans
     assert s["blank/b0"][1] < s["converge/seed=1"][1] and s["budget/rung"][1] < s["converge/seed=1"][1]
     assert s["main/head=ret_c,seed=1"][0] >= s["converge/seed=1"][1]
@@ -74,10 +74,10 @@ def test_each_seed_goes_on_once_its_own_baseline_is_done():
 
 def test_slots_go_to_the_earlier_sweep_first():
     slots, order, gate = Slots(1), [], threading.Event()
-    holder = threading.Thread(target=slots.run, args=((0,), gate.wait))
+    holder = threading.Thread(target=slots.run, args=((0,), 1, gate.wait))
     holder.start()
     time.sleep(0.05)
-    waiters = [threading.Thread(target=slots.run, args=((p,), order.append, p)) for p in [(5,), (2,), (9,)]]
+    waiters = [threading.Thread(target=slots.run, args=((p,), 1, order.append, p)) for p in [(5,), (2,), (9,)]]
     for w in waiters:
         w.start()
         time.sleep(0.02)
@@ -87,12 +87,38 @@ def test_slots_go_to_the_earlier_sweep_first():
     assert order == [(2,), (5,), (9,)]
 
 
+def test_a_job_of_two_threads_waits_for_two_free_cores_and_runs_alone():
+    sweeps = {"converge": {}, "physics": {}, "physics_av": {}}
+    rec = Recorder(0.05)
+    plan = lambda sweep, seed: [Job("train", sweep, "seed=0", threads=2 if sweep == "converge" else 1)]  # noqa: E731
+    run_sweeps(sweeps, [0], plan, rec.run, rec.publish, cores=2)
+    (start, end), others = rec.spans["converge/seed=0"], [rec.spans[f"{s}/seed=0"] for s in ("physics", "physics_av")]
+    assert all(e <= start or s >= end for s, e in others)  # nothing beside it
+    # while it waits for a second core, a later one-core job does not overtake it
+    slots, order, gate = Slots(2), [], threading.Event()
+    holder = threading.Thread(target=slots.run, args=((0,), 1, gate.wait))
+    holder.start()
+    time.sleep(0.05)
+    two = threading.Thread(target=slots.run, args=((1,), 2, order.append, "two cores"))
+    one = threading.Thread(target=slots.run, args=((2,), 1, order.append, "one core"))
+    for t in (two, one):
+        t.start()
+        time.sleep(0.05)
+    assert order == []  # one core is free, but the two-core job is first in line
+    gate.set()
+    for t in (holder, two, one):
+        t.join()
+    assert order == ["two cores", "one core"]
+    one_core = Slots(1)  # more threads than cores: it takes them all, and still runs
+    assert one_core.run((0,), 2, lambda: "ran") == "ran" and one_core.free == 1
+
+
 def test_a_failed_sweep_stops_its_dependants_only_and_every_failure_is_raised():
     sweeps = {"converge": {}, "main": {"of": "converge"}, "physics": {}}
     names = {"converge": ["fail_seed=0"], "main": ["head=ret_c"], "physics": ["cv"]}
     rec = Recorder(0.01)
     with pytest.raises(SweepFailed, match=r"converge/fail_seed=0: exit 1") as err:
-        run_sweeps(sweeps, [0], jobs_of(names), rec.run, rec.publish, parallel=1)
+        run_sweeps(sweeps, [0], jobs_of(names), rec.run, rec.publish, cores=1)
     assert "sweep 'main' seed 0 not run: sweep 'converge' seed 0" in str(err.value)
     assert "main/head=ret_c" not in rec.spans and rec.published == ["physics/cv"]
 
@@ -124,7 +150,7 @@ def test_units_on_record_are_skipped_unless_a_unit_that_depends_on_them_still_ru
 
     def run(record: set[str]) -> list[str]:
         rec = Recorder(0.01)
-        run_sweeps(sweeps, [0], plan, rec.run, rec.publish, parallel=2, plan_record=plan,
+        run_sweeps(sweeps, [0], plan, rec.run, rec.publish, cores=2, plan_record=plan,
                    on_record=lambda j: f"{j.into}/{j.name}" in record)  # fmt: skip
         return sorted(rec.spans)
 

@@ -125,15 +125,23 @@ def test_a_training_budget_may_not_change_the_validation_set(tmp_path):
 def test_finished_jobs_are_skipped_and_train_jobs_resume(tmp_path, monkeypatch):
     from retrospect.tables import runner
 
-    calls = []
-    monkeypatch.setattr(runner.subprocess, "run", lambda cmd, **kw: calls.append(cmd) or type("P", (), {"returncode": 0}))
+    calls, envs = [], []
+
+    def run(cmd, env, **kw):
+        calls.append(cmd), envs.append({"OMP_NUM_THREADS": env["OMP_NUM_THREADS"]})
+        return type("P", (), {"returncode": 0})
+
+    monkeypatch.setattr(runner.subprocess, "run", run)
     done = Job("train", "main", "head=ret_c,seed=0", ["head=ret_c"])
     write_run(tmp_path, "main", done.name, "ret_c", [1, 1, 1])
     todo = Job("train", "main", "head=ret_s,seed=0", ["head=ret_s"])
     for job in (done, todo):
-        runner.run_job(job, tmp_path, None)
+        runner.run_job(job, tmp_path)
     (cmd,) = calls
     assert "head=ret_s" in cmd and "resume=true" in cmd and f"hydra.run.dir='{tmp_path}/main/head=ret_s,seed=0'" in cmd
+    assert envs == [{"OMP_NUM_THREADS": "1"}]  # the job's threads, whatever the machine has (the numbers depend on it)
+    jobs = plan_sweep("converge", {"train": ["experiment=x"], "threads": 2}, [0], [], [], Runs(tmp_path))
+    assert [j.threads for j in jobs] == [2]
 
 
 def test_bootstrap_interval_and_pairing(tmp_path):

@@ -3,7 +3,7 @@
 name: full
 caption: "Profile `full`: every recipe at its own budget (conf/experiment/), except the latent-memory sweeps: all four variants of a data set at one fixed budget (SUMO: the first 3,000 training scenarios, 2 epochs; INTERACTION: all training windows, 2 epochs; SUMO warm-started from the baseline's epoch-9 checkpoint: 2,000 scenarios, 2 epochs), the same for each."
 seeds: [0, 1, 2]
-parallel: 2  # two one-thread jobs at once: independent chains (SUMO, Argoverse-like, INTERACTION) train side by side
+cores: 2  # independent chains (SUMO, Argoverse-like, INTERACTION) train side by side; a baseline takes both (threads: 2)
 experiments: [physics, converge, main, blank, budget, buffer, one_stage, physics_retro, ood, ood_nearest, ood_all, ood_leader,
               converge_dense, dense, ood_dense, ood_leader_dense, physics_av, converge_av, argoverse, blank_av, physics_interaction, converge_interaction, interaction,
               blank_interaction, memory, blank_memory, memory_warm, blank_memory_warm, memory_interaction, blank_memory_interaction]

@@ -151,7 +151,7 @@ class ProfileConfig:
     common: list = field(default_factory=list)  # overrides appended to every training job
     overrides: dict = field(default_factory=dict)  # sweep name -> overrides appended to its training jobs
     sweeps: dict = field(default_factory=dict)  # sweep name -> keys replacing those of conf/tables.yaml's sweep
-    parallel: int = 1  # jobs at once, of any sweeps whose sources are done (each gets cores / parallel torch threads)
+    cores: int = 1  # the cores the jobs share, of any sweeps whose sources are done (each takes its sweep's threads)
 
 
 @dataclass
@@ -161,7 +161,7 @@ class TablesConfig:
     stage: str = "all"
     out_dir: str = MISSING  # the runs (checkpoints, logs): not tracked
     results_dir: str = MISSING  # each finished run's small files, tables.md, figures/: tracked
-    parallel: int = 1  # jobs at once (tables/schedule.py)
+    cores: int = 1  # the cores the jobs share (tables/schedule.py)
     profile: ProfileConfig = field(default_factory=lambda: ProfileConfig())
     sweeps: dict = field(default_factory=dict)  # name -> {train|eval, of, rungs, seeds, into, table, ...}
     paths: PathsConfig = field(default_factory=PathsConfig)

@@ -20,7 +20,7 @@ from retrospect.cli_errors import report_named_errors
 from retrospect.config.schema import project_root, register_configs
 from retrospect.tables.collect import collect_tables
 from retrospect.tables.plan import PlanError, Runs, plan_sweep, run_seed
-from retrospect.tables.runner import job_threads, publish, run_job
+from retrospect.tables.runner import publish, run_job
 from retrospect.tables.schedule import run_sweeps, status
 
 log = logging.getLogger("retrospect.tables")
@@ -49,9 +49,8 @@ def planner(cfg: DictConfig, sweeps: dict, out_dir: Path, results_dir: Path) -> 
 
 def run_experiments(cfg: DictConfig, sweeps: dict, out_dir: Path, results_dir: Path) -> None:
     """Every sweep of the profile, seed by seed, each once the runs it depends on have finished (tables/schedule.py)."""
-    threads = job_threads(cfg.parallel)
-    run_sweeps(sweeps, **planner(cfg, sweeps, out_dir, results_dir), run_job=lambda job: run_job(job, out_dir, threads),
-               publish=lambda run_dir: publish(run_dir, out_dir, results_dir), parallel=cfg.parallel)
+    run_sweeps(sweeps, **planner(cfg, sweeps, out_dir, results_dir), run_job=lambda job: run_job(job, out_dir),
+               publish=lambda run_dir: publish(run_dir, out_dir, results_dir), cores=cfg.cores)
 
 
 @hydra.main(version_base="1.3", config_path=str(Path(project_root()) / "conf"), config_name="tables")

@@ -11,7 +11,9 @@ A sweep is a mapping (``conf/tables.yaml`` documents the keys):
 * ``from_epoch: N`` (with ``of``): every job starts from that run's checkpoint after N epochs (its ladder, written
   while it trains, so the run need not have finished) as ``system.predictor_checkpoint``; the experiment decides
   whether that predictor stays frozen or warm-starts training;
-* ``seeds: all`` runs every seed of the profile (default: the first only); ``into``: the directory (default: name).
+* ``seeds: all`` runs every seed of the profile (default: the first only); ``into``: the directory (default: name);
+* ``threads: N``: the torch threads of each of its training jobs (default 1). Fixed by the plan, not by the machine,
+  because the numbers of a CPU training depend on it (reductions split per thread): a rerun gives the record's numbers.
 
 Job names are the swept overrides (``head=ret_c,seed=0``; ``epochs=4,...`` on a rung), so a job's directory is
 known before it runs: a finished one (its ``metrics.json``) is skipped, an interrupted one resumes. The sources are
@@ -29,7 +31,8 @@ from omegaconf import DictConfig, ListConfig, OmegaConf
 
 from retrospect.errors import RetrospectError
 
-SWEEP_KEYS = {"train", "eval", "of", "rungs", "from_epoch", "seeds", "into", "table", "title", "baseline_from", "reference"}
+SWEEP_KEYS = {"train", "eval", "of", "rungs", "from_epoch", "seeds", "threads", "into", "table", "title", "baseline_from",
+              "reference"}  # fmt: skip
 
 
 class PlanError(RetrospectError, KeyError):
@@ -44,6 +47,7 @@ class Job:
     into: str
     name: str
     overrides: list[str] = field(default_factory=list)
+    threads: int = 1  # torch threads (OMP_NUM_THREADS)
 
     def run_dir(self, out_dir: Path) -> Path:
         return out_dir / self.into / self.name
@@ -188,6 +192,7 @@ def plan_sweep(name: str, spec, seeds: list[int], common: list[str], budget: lis
     into = spec.get("into") or name
     of = sources(spec)
     use_seeds = sweep_seeds(spec, seeds)
+    threads = int(spec.get("threads", 1))
     grids = _as_grids(spec[kind])
     jobs: list[Job] = []
     if kind == "eval" and of:  # every finished run of the source sweeps with one of the seeds, same overrides
@@ -206,12 +211,12 @@ def plan_sweep(name: str, spec, seeds: list[int], common: list[str], budget: lis
             for seed in use_seeds:
                 overrides = [*point, f"seed={seed}", *common] + (budget if kind == "train" else [])
                 if not of:
-                    jobs.append(Job(kind, into, job_name(point, swept, seed), overrides))
+                    jobs.append(Job(kind, into, job_name(point, swept, seed), overrides, threads))
                     continue
                 if "rungs" not in spec:
                     ckpt = runs.start_checkpoint(name, spec, of, seed)
                     jobs.append(Job(kind, into, job_name(point, swept, seed),
-                                    [*overrides, f"system.predictor_checkpoint='{ckpt}'"]))  # fmt: skip
+                                    [*overrides, f"system.predictor_checkpoint='{ckpt}'"], threads))  # fmt: skip
                     continue
                 base = runs.baseline(of, seed)
                 for epochs in spec["rungs"]:
@@ -222,7 +227,7 @@ def plan_sweep(name: str, spec, seeds: list[int], common: list[str], budget: lis
                     jobs.append(Job("eval", into, f"{rung},head=none,seed={seed}",
                                     [f"ckpt_path='{ckpt}'", f"seed={seed}", *common]))  # fmt: skip
                     jobs.append(Job(kind, into, job_name(point, swept, seed, rung),
-                                    [*overrides, f"system.predictor_checkpoint='{ckpt}'"]))  # fmt: skip
+                                    [*overrides, f"system.predictor_checkpoint='{ckpt}'"], threads))  # fmt: skip
     # one baseline evaluation per rung even when several heads share it
     unique = {(j.into, j.name): j for j in jobs}
     return list(unique.values())

@@ -36,14 +36,14 @@ def command(job: Job, out_dir: Path) -> list[str]:
     return [sys.executable, "-m", module, *job.overrides, *resume, f"hydra.run.dir='{run_dir}'"]
 
 
-def run_job(job: Job, out_dir: Path, threads: int | None) -> Path:
+def run_job(job: Job, out_dir: Path) -> Path:
     run_dir = job.run_dir(out_dir)
     if job.finished(out_dir):
         log.info("done already: %s/%s", job.into, job.name)
         return run_dir
     cmd = command(job, out_dir)
     log.info("%s %s/%s: %s", job.kind, job.into, job.name, " ".join(cmd))
-    env = dict(os.environ, **({"OMP_NUM_THREADS": str(threads)} if threads else {}))
+    env = dict(os.environ, OMP_NUM_THREADS=str(job.threads))
     run_dir.mkdir(parents=True, exist_ok=True)
     with open(run_dir.parent / f"{job.name}.log", "a") as out:
         done = subprocess.run(cmd, cwd=project_root(), env=env, stdout=out, stderr=subprocess.STDOUT)
@@ -51,11 +51,6 @@ def run_job(job: Job, out_dir: Path, threads: int | None) -> Path:
         raise RuntimeError(f"{job.kind} {job.into}/{job.name} failed (exit {done.returncode}); see "
                            f"{run_dir.parent / (job.name + '.log')}")  # fmt: skip
     return run_dir
-
-
-def job_threads(parallel: int) -> int | None:
-    """Torch threads per job when ``parallel`` run at once: the cores split between them (None: torch's default)."""
-    return max(1, (os.cpu_count() or 1) // parallel) if parallel > 1 else None
 
 
 def validation_curve(run_dir: Path) -> pd.DataFrame | None:

@@ -1,6 +1,6 @@
 """Runs the sweeps of a profile as a dependency graph of (sweep, seed) units: a unit starts as soon as the units it
 takes its predictor or runs from (its sweep's ``of``, same seed) have finished, and the jobs of all started units
-share ``parallel`` slots.
+share the profile's ``cores``: a job waits until its ``threads`` of them are free.
 
 So on 2 cores the SUMO chain (converge -> main -> blank, ...) trains beside the Argoverse-like and INTERACTION
 chains, and seed 0's main table starts once seed 0's baseline has converged, while seeds 1 and 2 still train.
@@ -115,28 +115,30 @@ def status(sweeps: dict[str, dict], seeds: list[int], plan: Callable[[str, int],
 
 
 class Slots:
-    """``n`` slots handed out by priority (lower first) to the threads waiting for one."""
+    """``n`` cores handed out by priority (lower first) to the callers waiting for some: ``run(priority, k, fn)``
+    runs ``fn`` once ``k`` are free (at most ``n``: a larger job takes all) and no caller of higher priority waits."""
 
     def __init__(self, n: int):
-        self.free, self.waiting, self.cond = n, [], threading.Condition()
+        self.n, self.free, self.waiting, self.cond = n, n, [], threading.Condition()
 
-    def run(self, priority: tuple, fn: Callable, *args):
+    def run(self, priority: tuple, cores: int, fn: Callable, *args):
+        cores = min(max(1, cores), self.n)
         with self.cond:
             self.waiting.append(priority)
-            self.cond.wait_for(lambda: self.free > 0 and min(self.waiting) == priority)
+            self.cond.wait_for(lambda: self.free >= cores and min(self.waiting) == priority)
             self.waiting.remove(priority)
-            self.free -= 1
+            self.free -= cores
             self.cond.notify_all()
         try:
             return fn(*args)
         finally:
             with self.cond:
-                self.free += 1
+                self.free += cores
                 self.cond.notify_all()
 
 
 def run_sweeps(sweeps: dict[str, dict], seeds: list[int], plan: Callable[[str, int], list[Job]],
-               run_job: Callable[[Job], Path], publish: Callable[[Path], object], parallel: int,
+               run_job: Callable[[Job], Path], publish: Callable[[Path], object], cores: int,
                seeds_on_disk: Callable[[str], set[int]] = lambda sweep: set(),
                plan_record: Callable[[str, int], list[Job]] = nothing_on_record,
                on_record: Callable[[Job], bool] = lambda job: False) -> None:  # fmt: skip
@@ -145,7 +147,7 @@ def run_sweeps(sweeps: dict[str, dict], seeds: list[int], plan: Callable[[str, i
     graph = units(sweeps, seeds, seeds_on_disk)
     finished, rerun = settled(graph, plan_record, on_record)
     order = {name: i for i, name in enumerate(sweeps)}
-    slots = Slots(max(1, parallel))
+    slots = Slots(max(1, cores))
     done: dict[Unit, Future] = {}
 
     def unit(name: str, seed: int) -> None:
@@ -160,8 +162,9 @@ def run_sweeps(sweeps: dict[str, dict], seeds: list[int], plan: Callable[[str, i
         log.info("sweep %s, seed %d: %d jobs (%d on record: %s)", name, seed, len(jobs), sum(map(on_record, planned)),
                  "run again for the units that depend on them" if (name, seed) in rerun else "skipped")  # fmt: skip
         errors = []
-        with ThreadPoolExecutor(max_workers=len(jobs) or 1) as pool:  # each job waits for a slot by its priority
-            futures = [(job, pool.submit(slots.run, (order[name], seed, i), run_job, job)) for i, job in enumerate(jobs)]
+        with ThreadPoolExecutor(max_workers=len(jobs) or 1) as pool:  # each job waits for its cores by its priority
+            futures = [(job, pool.submit(slots.run, (order[name], seed, i), job.threads, run_job, job))
+                       for i, job in enumerate(jobs)]  # fmt: skip
             for job, future in futures:
                 try:
                     publish(future.result())
