@@ -60,6 +60,7 @@ sweeps:
     table: buffer
     title: "Buffer length ablation (paper Table III): Ret-C on the converged frozen predictor, final-step minADE"
   one_stage:
+    threads: 2  # a baseline's budget: within one session only with both cores
     train: ["experiment=sumo_converge", "head=ret_s,ret_c"]
     baseline_from: converge
     title: "One stage at the converged budget: LAformer and head trained together from scratch (experiment=sumo_converge)"

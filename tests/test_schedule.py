@@ -167,3 +167,18 @@ def test_units_on_record_are_skipped_unless_a_unit_that_depends_on_them_still_ru
                      "converge, seed 0: 0/1 done; to run (on record; run again for the units that depend on it): seed=0",
                      "main, seed 0: waits for converge seed 0", "blank, seed 0: waits for main seed 0",
                      "budget, seed 0: waits for converge seed 0"]  # fmt: skip
+
+
+def test_the_first_job_goes_to_the_lowest_seed_and_earliest_sweep_not_to_the_first_planned():
+    # converge plans slowly (it reads its record); physics_retro, later in the profile, is planned at once
+    sweeps = {"converge": {"seeds": "all"}, "main": {"of": "converge", "seeds": "all"}, "physics_retro": {}}
+    rec = Recorder(0.02)
+
+    def plan(sweep: str, seed: int) -> list[Job]:
+        if sweep == "converge":
+            time.sleep(0.1)
+        return [Job("train", sweep, f"seed={seed}")]
+
+    run_sweeps(sweeps, [0, 1], plan, rec.run, rec.publish, cores=1)
+    starts = sorted(rec.spans, key=lambda k: rec.spans[k][0])
+    assert starts == ["converge/seed=0", "main/seed=0", "physics_retro/seed=0", "converge/seed=1", "main/seed=1"]

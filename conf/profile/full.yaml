@@ -4,9 +4,12 @@ name: full
 caption: "Profile `full`: every recipe at its own budget (conf/experiment/), except the latent-memory sweeps: all four variants of a data set at one fixed budget (SUMO: the first 3,000 training scenarios, 2 epochs; INTERACTION: all training windows, 2 epochs; SUMO warm-started from the baseline's epoch-9 checkpoint: 2,000 scenarios, 2 epochs), the same for each."
 seeds: [0, 1, 2]
 cores: 2  # independent chains (SUMO, Argoverse-like, INTERACTION) train side by side; a baseline takes both (threads: 2)
-experiments: [physics, converge, main, blank, budget, buffer, one_stage, physics_retro, ood, ood_nearest, ood_all, ood_leader,
-              converge_dense, dense, ood_dense, ood_leader_dense, physics_av, converge_av, argoverse, blank_av, physics_interaction, converge_interaction, interaction,
-              blank_interaction, memory, blank_memory, memory_warm, blank_memory_warm, memory_interaction, blank_memory_interaction]
+# The order is the priority (after the seed): what waits on a converged baseline soonest first, long one-stage
+# trainings last, since a run directory may not outlive the session that trains it.
+experiments: [physics, converge, main, blank, ood, ood_nearest, ood_all, ood_leader, budget, buffer, physics_retro,
+              converge_dense, dense, ood_dense, ood_leader_dense, physics_av, converge_av, argoverse, blank_av,
+              physics_interaction, converge_interaction, interaction, blank_interaction, one_stage,
+              memory, blank_memory, memory_warm, blank_memory_warm, memory_interaction, blank_memory_interaction]
 common: []
 overrides:
   # Four one-stage trainings per data set: a fixed budget, the same for all four, so the comparison fits a session.

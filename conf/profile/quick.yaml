@@ -4,9 +4,12 @@ name: quick
 caption: "Profile `quick`: small budgets (400 training scenarios, 200 for the Argoverse-like and memory sweeps; 400 validation scenarios; few epochs; one seed); these numbers check the pipeline, they do not measure the method."
 seeds: [0]
 cores: 2  # jobs of any sweeps whose sources are done share 2 cores (start-up and data loading weigh)
-experiments: [physics, converge, main, blank, budget, buffer, one_stage, physics_retro, ood, ood_nearest, ood_all, ood_leader,
-              converge_dense, dense, ood_dense, ood_leader_dense, physics_av, converge_av, argoverse, blank_av, physics_interaction, converge_interaction, interaction,
-              blank_interaction, memory, blank_memory, memory_warm, blank_memory_warm, memory_interaction, blank_memory_interaction]
+# The order is the priority (after the seed): what waits on a converged baseline soonest first, long one-stage
+# trainings last, since a run directory may not outlive the session that trains it.
+experiments: [physics, converge, main, blank, ood, ood_nearest, ood_all, ood_leader, budget, buffer, physics_retro,
+              converge_dense, dense, ood_dense, ood_leader_dense, physics_av, converge_av, argoverse, blank_av,
+              physics_interaction, converge_interaction, interaction, blank_interaction, one_stage,
+              memory, blank_memory, memory_warm, blank_memory_warm, memory_interaction, blank_memory_interaction]
 common: ["data.limit_train=400", "data.limit_val=400"]
 overrides:
   converge: ["trainer.max_epochs=4"]

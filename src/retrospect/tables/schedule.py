@@ -2,10 +2,10 @@
 takes its predictor or runs from (its sweep's ``of``, same seed) have finished, and the jobs of all started units
 share the profile's ``cores``: a job waits until its ``threads`` of them are free.
 
-So on 2 cores the SUMO chain (converge -> main -> blank, ...) trains beside the Argoverse-like and INTERACTION
-chains, and seed 0's main table starts once seed 0's baseline has converged, while seeds 1 and 2 still train.
-Where several jobs wait for a slot, the earlier sweep of the profile goes first. A failed unit stops only the units
-that depend on it; the others finish, then the failures are raised together.
+Where several jobs wait for cores, the lower seed goes first, then the earlier sweep of the profile: seed 0's
+chain (converge -> main -> blank, OOD, budget, ...) before seed 1's baseline, and a free core goes to an independent
+chain (Argoverse-like, INTERACTION) meanwhile. A failed unit stops only the units that depend on it; the others
+finish, then the failures are raised together.
 
 A machine keeps its run directories only for a while; the published record (``results_dir``, tracked) stays. So a
 job on record is not run again, unless a unit that depends on its unit still has to run: then the checkpoints are
@@ -116,16 +116,32 @@ def status(sweeps: dict[str, dict], seeds: list[int], plan: Callable[[str, int],
 
 class Slots:
     """``n`` cores handed out by priority (lower first) to the callers waiting for some: ``run(priority, k, fn)``
-    runs ``fn`` once ``k`` are free (at most ``n``: a larger job takes all) and no caller of higher priority waits."""
+    runs ``fn`` once ``k`` are free (at most ``n``: a larger job takes all) and no caller of higher priority waits.
+    Closed ones hand out nothing until ``open()``: callers ``queue`` their priorities first, so the first come is
+    not the first served."""
 
-    def __init__(self, n: int):
-        self.n, self.free, self.waiting, self.cond = n, n, [], threading.Condition()
+    def __init__(self, n: int, closed: bool = False):
+        self.n, self.free, self.waiting, self.opened, self.cond = n, n, [], not closed, threading.Condition()
+
+    def queue(self, priority: tuple) -> None:
+        with self.cond:
+            self.waiting.append(priority)
+
+    def open(self) -> None:
+        with self.cond:
+            self.opened = True
+            self.cond.notify_all()
+
+    def close(self) -> None:
+        with self.cond:
+            self.opened = False
 
     def run(self, priority: tuple, cores: int, fn: Callable, *args):
         cores = min(max(1, cores), self.n)
         with self.cond:
-            self.waiting.append(priority)
-            self.cond.wait_for(lambda: self.free >= cores and min(self.waiting) == priority)
+            if priority not in self.waiting:
+                self.waiting.append(priority)
+            self.cond.wait_for(lambda: self.opened and self.free >= cores and min(self.waiting) == priority)
             self.waiting.remove(priority)
             self.free -= cores
             self.cond.notify_all()
@@ -142,15 +158,42 @@ def run_sweeps(sweeps: dict[str, dict], seeds: list[int], plan: Callable[[str, i
                seeds_on_disk: Callable[[str], set[int]] = lambda sweep: set(),
                plan_record: Callable[[str, int], list[Job]] = nothing_on_record,
                on_record: Callable[[Job], bool] = lambda job: False) -> None:  # fmt: skip
-    """Plan each unit once its dependencies are done, run its jobs on the shared slots, publish each finished run;
-    units on record are skipped (``settled``)."""
+    """Plan each unit once its dependencies are done, run its jobs on the shared cores, publish each finished run;
+    units on record are skipped (``settled``). Jobs go by seed, then by the profile's order: a seed's chain
+    (baseline, heads, their evaluations) finishes before the next seed's baseline takes the cores, so a session that
+    ends early leaves whole results, not many half-trained runs. The cores are handed out only while no unit that
+    can start has still to queue its jobs (at the start, and when a unit's last job ends: its dependants go next)."""
     graph = units(sweeps, seeds, seeds_on_disk)
     finished, rerun = settled(graph, plan_record, on_record)
     order = {name: i for i, name in enumerate(sweeps)}
-    slots = Slots(max(1, cores))
+    slots = Slots(max(1, cores), closed=True)
+    starting, lock = {u for u, deps in graph.items() if not deps}, threading.Lock()
+    dependants: dict[Unit, list[Unit]] = defaultdict(list)
+    for u, deps in graph.items():
+        for dep in deps:
+            dependants[dep].append(u)
     done: dict[Unit, Future] = {}
 
+    def queued(u: Unit) -> None:
+        with lock:
+            starting.discard(u)
+            if not starting:
+                slots.open()
+
+    def last_job_ended(u: Unit) -> None:  # still holding its cores: they go to its dependants next
+        with lock:
+            ready = [d for d in dependants[u] if all(x == u or (x in done and done[x].done()) for x in graph[d])]
+            if ready:
+                starting.update(ready)
+                slots.close()
+
     def unit(name: str, seed: int) -> None:
+        try:
+            chain(name, seed)
+        finally:
+            queued((name, seed))
+
+    def chain(name: str, seed: int) -> None:
         for dep in graph[(name, seed)]:
             if done[dep].exception() is not None:
                 raise SweepFailed(f"sweep '{name}' seed {seed} not run: sweep '{dep[0]}' seed {dep[1]} it depends on failed")
@@ -161,10 +204,25 @@ def run_sweeps(sweeps: dict[str, dict], seeds: list[int], plan: Callable[[str, i
         jobs = [j for j in planned if (name, seed) in rerun or not on_record(j)]
         log.info("sweep %s, seed %d: %d jobs (%d on record: %s)", name, seed, len(jobs), sum(map(on_record, planned)),
                  "run again for the units that depend on them" if (name, seed) in rerun else "skipped")  # fmt: skip
-        errors = []
+        errors, priorities = [], [(seed, order[name], i) for i in range(len(jobs))]
+        for priority in priorities:
+            slots.queue(priority)
+        queued((name, seed))
+        remaining = [len(jobs)]
+
+        def run(job: Job) -> Path:
+            try:
+                return run_job(job)
+            finally:
+                with lock:
+                    remaining[0] -= 1
+                    last = remaining[0] == 0
+                if last:
+                    last_job_ended((name, seed))
+
         with ThreadPoolExecutor(max_workers=len(jobs) or 1) as pool:  # each job waits for its cores by its priority
-            futures = [(job, pool.submit(slots.run, (order[name], seed, i), job.threads, run_job, job))
-                       for i, job in enumerate(jobs)]  # fmt: skip
+            futures = [(job, pool.submit(slots.run, priority, job.threads, run, job))
+                       for priority, job in zip(priorities, jobs)]  # fmt: skip
             for job, future in futures:
                 try:
                     publish(future.result())
@@ -173,6 +231,8 @@ def run_sweeps(sweeps: dict[str, dict], seeds: list[int], plan: Callable[[str, i
         if errors:
             raise SweepFailed("; ".join(errors))
 
+    if not starting:
+        slots.open()
     with ThreadPoolExecutor(max_workers=len(graph) or 1) as chains:
         for name, seed in graph:  # dependencies come earlier, so their futures exist
             done[(name, seed)] = chains.submit(unit, name, seed)
