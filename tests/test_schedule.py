@@ -32,9 +32,9 @@ class Recorder:
             raise RuntimeError("exit 1")
         return Path(job.into) / job.name
 
-    def publish(self, run_dir: Path) -> None:
+    def publish(self, job: Job, run_dir: Path) -> None:
         with self.lock:
-            self.published.append(str(run_dir))
+            self.published.append(str(run_dir) + (" (again)" if job.again else ""))
 
 
 def jobs_of(names: dict[str, list[str]]):
@@ -148,8 +148,11 @@ def test_units_on_record_are_skipped_unless_a_unit_that_depends_on_them_still_ru
              "budget": ["epochs=001", "epochs=002"]}  # fmt: skip
     plan = jobs_of(names)
 
+    last = Recorder(0.01)
+
     def run(record: set[str]) -> list[str]:
-        rec = Recorder(0.01)
+        nonlocal last
+        last = rec = Recorder(0.01)
         run_sweeps(sweeps, [0], plan, rec.run, rec.publish, cores=2, plan_record=plan,
                    on_record=lambda j: f"{j.into}/{j.name}" in record)  # fmt: skip
         return sorted(rec.spans)
@@ -161,6 +164,9 @@ def test_units_on_record_are_skipped_unless_a_unit_that_depends_on_them_still_ru
     missing = {"blank/head=ret_c", "budget/epochs=002"}
     assert run(everything - missing) == ["blank/head=ret_c", "budget/epochs=002", "converge/seed=0",
                                          "main/head=ret_c", "main/head=ret_s"]  # fmt: skip
+    # those run again for their checkpoints keep their record (the publisher only compares)
+    assert sorted(last.published) == ["blank/head=ret_c", "budget/epochs=002", "converge/seed=0 (again)",
+                                      "main/head=ret_c (again)", "main/head=ret_s (again)"]  # fmt: skip
     lines = status(sweeps, [0], plan, is_done=lambda j: False, plan_record=plan,
                    on_record=lambda j: f"{j.into}/{j.name}" in everything - missing)  # fmt: skip
     assert lines == ["physics, seed 0: on record",

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from retrospect.tables.collect import collect_tables
-from retrospect.tables.plan import Job, PlanError, Runs, expand_grid, plan_sweep
+from retrospect.tables.plan import Job, PlanError, Runs, expand_grid, plan_sweep, run_again
 from retrospect.tables.stats import PairingError, bootstrap_interval, mean_std, paired_differences
 
 IDS = np.array([f"sumo/val/{i:03d}" for i in range(200)])
@@ -108,11 +108,22 @@ def test_a_run_published_again_with_other_numbers_is_reported(tmp_path, caplog):
     out, results = tmp_path / "out", tmp_path / "results"
     run = write_run(out, "main", "head=ret_c,seed=0", "ret_c", [1.0, 0.9, 0.8])
     publish(run, out, results)
+    record = results / "main" / "head=ret_c,seed=0" / "metrics.json"
     (run / "metrics.json").write_text((run / "metrics.json").read_text().replace("0.8", "0.7"))
     with caplog.at_level("WARNING", logger="retrospect.tables"):
-        publish(run, out, results)
+        publish(run, out, results, keep_record=True)  # made again for its checkpoints: compared, record kept
     assert "reran with other numbers than its record: minADE [1.0, 0.9, 0.7], was [1.0, 0.9, 0.8]" in caplog.text
-    assert json.loads((results / "main" / "head=ret_c,seed=0" / "metrics.json").read_text())["minADE"][-1] == 0.7
+    assert json.loads(record.read_text())["minADE"][-1] == 0.8
+    publish(run, out, results)
+    assert json.loads(record.read_text())["minADE"][-1] == 0.7
+
+
+def test_a_training_on_record_runs_again_only_to_its_best_epoch(tmp_path):
+    write_run(tmp_path, "converge", "seed=0", "none", [1, 1, 1], checkpoint="/gone/converge/seed=0/checkpoints/epoch013.ckpt")
+    job = run_again(Job("train", "converge", "seed=0", ["experiment=sumo_converge", "seed=0"], threads=2), tmp_path)
+    assert job.overrides == ["experiment=sumo_converge", "seed=0", "trainer.max_epochs=14"] and job.again and job.threads == 2
+    evaluation = run_again(Job("eval", "ood", "seed=0", ["eval=ood"]), tmp_path)
+    assert evaluation.overrides == ["eval=ood"] and evaluation.again
 
 
 def test_a_training_budget_may_not_change_the_validation_set(tmp_path):

@@ -24,7 +24,8 @@ from __future__ import annotations
 
 import itertools
 import json
-from dataclasses import dataclass, field
+import re
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from omegaconf import DictConfig, ListConfig, OmegaConf
@@ -48,12 +49,24 @@ class Job:
     name: str
     overrides: list[str] = field(default_factory=list)
     threads: int = 1  # torch threads (OMP_NUM_THREADS)
+    again: bool = False  # on record, run again only for its checkpoints: the record stays as it is
 
     def run_dir(self, out_dir: Path) -> Path:
         return out_dir / self.into / self.name
 
     def finished(self, out_dir: Path) -> bool:
         return (self.run_dir(out_dir) / "metrics.json").is_file()
+
+
+def run_again(job: Job, record: Path) -> Job:
+    """A job on record, run again for the checkpoints its dependants need: a training stops after the epoch of its
+    recorded best checkpoint (later epochs change nothing they read: each starts from that one or an earlier rung)."""
+    stop = []
+    if job.kind == "train":
+        ckpt = json.loads((job.run_dir(record) / "metrics.json").read_text()).get("checkpoint") or ""
+        if best := re.fullmatch(r"epoch(\d+)\.ckpt", Path(ckpt).name):
+            stop = [f"trainer.max_epochs={int(best[1]) + 1}"]
+    return replace(job, overrides=[*job.overrides, *stop], again=True)
 
 
 def _as_grids(value) -> list[list[str]]:

@@ -71,14 +71,17 @@ def validation_curve(run_dir: Path) -> pd.DataFrame | None:
     return val.drop(columns="step").reset_index(drop=True)
 
 
-def publish(run_dir: Path, out_dir: Path, results_dir: Path) -> Path:
-    """Copy a finished run's small files to ``results_dir`` under the same relative path."""
+def publish(run_dir: Path, out_dir: Path, results_dir: Path, keep_record: bool = False) -> Path:
+    """Copy a finished run's small files to ``results_dir`` under the same relative path; with ``keep_record`` (a
+    run made again for its checkpoints) only compare its numbers with the record's."""
     target = results_dir / run_dir.relative_to(out_dir)
-    target.mkdir(parents=True, exist_ok=True)
     if (target / "metrics.json").is_file():  # run again on a new machine: the record should not change
         before, now = (json.loads((d / "metrics.json").read_text())["minADE"] for d in (target, run_dir))
         if before != now:
             log.warning("%s reran with other numbers than its record: minADE %s, was %s", run_dir, now, before)
+        if keep_record:
+            return target
+    target.mkdir(parents=True, exist_ok=True)
     for source, name in PUBLISHED.items():
         if (run_dir / source).is_file():
             shutil.copyfile(run_dir / source, target / name)

@@ -9,7 +9,8 @@ finish, then the failures are raised together.
 
 A machine keeps its run directories only for a while; the published record (``results_dir``, tracked) stays. So a
 job on record is not run again, unless a unit that depends on its unit still has to run: then the checkpoints are
-needed, and the unit runs again (the same seed and code give the same numbers; ``publish`` says if they differ).
+needed, and the unit runs again (``plan.run_again``: a training up to its best epoch), keeping its record (the same
+seed, code and threads give the same numbers; ``publish`` says if they differ).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import threading
 from collections import defaultdict
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import replace
 from pathlib import Path
 
 from retrospect.errors import RetrospectError
@@ -154,10 +156,11 @@ class Slots:
 
 
 def run_sweeps(sweeps: dict[str, dict], seeds: list[int], plan: Callable[[str, int], list[Job]],
-               run_job: Callable[[Job], Path], publish: Callable[[Path], object], cores: int,
+               run_job: Callable[[Job], Path], publish: Callable[[Job, Path], object], cores: int,
                seeds_on_disk: Callable[[str], set[int]] = lambda sweep: set(),
                plan_record: Callable[[str, int], list[Job]] = nothing_on_record,
-               on_record: Callable[[Job], bool] = lambda job: False) -> None:  # fmt: skip
+               on_record: Callable[[Job], bool] = lambda job: False,
+               run_again: Callable[[Job], Job] = lambda job: replace(job, again=True)) -> None:  # fmt: skip
     """Plan each unit once its dependencies are done, run its jobs on the shared cores, publish each finished run;
     units on record are skipped (``settled``). Jobs go by seed, then by the profile's order: a seed's chain
     (baseline, heads, their evaluations) finishes before the next seed's baseline takes the cores, so a session that
@@ -201,7 +204,8 @@ def run_sweeps(sweeps: dict[str, dict], seeds: list[int], plan: Callable[[str, i
             log.info("sweep %s, seed %d: on record", name, seed)
             return
         planned = plan(name, seed)
-        jobs = [j for j in planned if (name, seed) in rerun or not on_record(j)]
+        again = (name, seed) in rerun
+        jobs = [run_again(j) if again and on_record(j) else j for j in planned if again or not on_record(j)]
         log.info("sweep %s, seed %d: %d jobs (%d on record: %s)", name, seed, len(jobs), sum(map(on_record, planned)),
                  "run again for the units that depend on them" if (name, seed) in rerun else "skipped")  # fmt: skip
         errors, priorities = [], [(seed, order[name], i) for i in range(len(jobs))]
@@ -225,7 +229,7 @@ def run_sweeps(sweeps: dict[str, dict], seeds: list[int], plan: Callable[[str, i
                        for priority, job in zip(priorities, jobs)]  # fmt: skip
             for job, future in futures:
                 try:
-                    publish(future.result())
+                    publish(job, future.result())
                 except Exception as err:  # the unit's other jobs still run and publish
                     errors.append(f"{job.into}/{job.name}: {err}")
         if errors:
