@@ -66,8 +66,9 @@ def test_memory_off_keeps_the_outputs_of_the_code_before_it():
     for x in (old, rollout):
         with torch.no_grad():
             pred = model(x)
-        assert torch.equal(pred.loc, ref["loc"]) and torch.equal(pred.scale, ref["scale"])
-        assert torch.equal(pred.logits, ref["logits"])
+        # to rounding: the reference was written on another CPU, whose kernels sum in another order (bit-equal there)
+        for name in ("loc", "scale", "logits"):
+            torch.testing.assert_close(getattr(pred, name), ref[name], rtol=1e-5, atol=1e-6)
         assert "memory_entry" not in pred.aux
 
 
