@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from retrospect.tables.plan import Job
-from retrospect.tables.schedule import Slots, SweepFailed, run_sweeps, status, units
+from retrospect.tables.schedule import Slots, SweepFailed, run_sweeps, settled, status, units
 
 
 class Recorder:
@@ -188,3 +188,15 @@ def test_the_first_job_goes_to_the_lowest_seed_and_earliest_sweep_not_to_the_fir
     run_sweeps(sweeps, [0, 1], plan, rec.run, rec.publish, cores=1)
     starts = sorted(rec.spans, key=lambda k: rec.spans[k][0])
     assert starts == ["converge/seed=0", "main/seed=0", "physics_retro/seed=0", "converge/seed=1", "main/seed=1"]
+
+
+def test_an_evaluation_on_record_runs_for_the_new_runs_of_a_sweep_that_still_runs():
+    # memory seed 1: its Ret-C runs and their blank evaluations are on record, the baseline is not: once the baseline
+    # has trained, blank must evaluate it too, so neither is settled (and blank needs every memory checkpoint)
+    sweeps = {"memory": {"seeds": "all"}, "blank_memory": {"eval": [], "of": "memory"}}
+    record = {"memory/ret_c,seed=1", "blank_memory/ret_c,seed=1"}
+    # planned from the record: a training sweep names its whole grid, an evaluation the source runs on record
+    names = {"memory": ["ret_c,seed={seed}", "none,seed={seed}"], "blank_memory": ["ret_c,seed={seed}"]}
+    graph = units(sweeps, [1], lambda sweep: set())
+    done, rerun = settled(graph, jobs_of(names), lambda j: f"{j.into}/{j.name}" in record)
+    assert done == set() and rerun == {("memory", 1)}

@@ -67,24 +67,33 @@ def nothing_on_record(name: str, seed: int) -> list[Job]:
 
 def settled(graph: dict[Unit, list[Unit]], plan_record: Callable[[str, int], list[Job]],
             on_record: Callable[[Job], bool]) -> tuple[set[Unit], set[Unit]]:
-    """The units with nothing to run (every job on record, and so is every unit that depends on them), and the units
-    that must run again although on record, because a unit that depends on them still runs (needs their checkpoints)."""
+    """The units with nothing to run, and those that must run again although on record.
+
+    A unit has nothing to run when every job of it is on record, no unit it depends on makes new runs (an evaluation
+    would have those to evaluate too) and every unit that depends on it has nothing to run either (else that one
+    needs its checkpoints: it must run again, its jobs on record included).
+    """
     dependants: dict[Unit, list[Unit]] = defaultdict(list)
     for unit, deps in graph.items():
         for dep in deps:
             dependants[dep].append(unit)
-    done, rerun = set(), set()
-    for unit in reversed(list(graph)):  # dependants come later in the graph
-        if any(d not in done for d in dependants[unit]):
-            rerun.add(unit)
-            continue
+
+    def all_on_record(unit: Unit) -> bool:
         try:
             jobs = plan_record(*unit)
         except RetrospectError:  # its sources are not on record either
-            continue
-        if jobs and all(on_record(j) for j in jobs):
+            return False
+        return bool(jobs) and all(on_record(j) for j in jobs)
+
+    new_runs: set[Unit] = set()
+    for unit, deps in graph.items():  # sources come first
+        if not all_on_record(unit) or any(d in new_runs for d in deps):
+            new_runs.add(unit)
+    done: set[Unit] = set()
+    for unit in reversed(list(graph)):  # dependants come later
+        if unit not in new_runs and all(d in done for d in dependants[unit]):
             done.add(unit)
-    return done, rerun
+    return done, {u for u in graph if any(d not in done for d in dependants[u])}
 
 
 def status(sweeps: dict[str, dict], seeds: list[int], plan: Callable[[str, int], list[Job]],
@@ -206,8 +215,9 @@ def run_sweeps(sweeps: dict[str, dict], seeds: list[int], plan: Callable[[str, i
         planned = plan(name, seed)
         again = (name, seed) in rerun
         jobs = [run_again(j) if again and on_record(j) else j for j in planned if again or not on_record(j)]
-        log.info("sweep %s, seed %d: %d jobs (%d on record: %s)", name, seed, len(jobs), sum(map(on_record, planned)),
-                 "run again for the units that depend on them" if (name, seed) in rerun else "skipped")  # fmt: skip
+        recorded = sum(map(on_record, planned))
+        log.info("sweep %s, seed %d: %d jobs%s", name, seed, len(jobs), f" ({recorded} on record: "
+                 + ("run again for the units that depend on them)" if again else "skipped)") if recorded else "")  # fmt: skip
         errors, priorities = [], [(seed, order[name], i) for i in range(len(jobs))]
         for priority in priorities:
             slots.queue(priority)
