@@ -185,6 +185,19 @@ SWEEPS = {
 }
 
 
+def test_a_head_on_a_physics_predictor_is_compared_with_it_and_its_row_comes_once(tmp_path):
+    fan = scenario_errors(2.7, 0)
+    write_run(tmp_path, "physics", "model=physics_fan,K=5,seed=0", "none", fan.mean(0).tolist(), model="PhysicsFan",
+              per_scenario=fan)  # fmt: skip
+    write_run(tmp_path, "physics_retro", "head=ret_c,seed=0", "ret_c", (fan * 0.6).mean(0).tolist(), model="PhysicsFan",
+              per_scenario=fan * 0.6)  # fmt: skip
+    sweeps = {"physics": SWEEPS["physics"], "physics_retro": {"train": [], "baseline_from": "physics", "title": "On physics"}}
+    table = collect_tables(tmp_path, sweeps).read_text().split("### On physics")[1]
+    rows = [line for line in table.splitlines() if line.startswith("| ")][1:]  # below the header
+    assert [r.split(" | ")[0] for r in rows] == ["| physics: physics_fan (K=5)", "| Ret-C"]
+    assert "| 1 |" in rows[0] and "-40.0 %" in rows[1]
+
+
 def test_every_table_kind_with_seeds_intervals_and_physics_rows(tmp_path):
     write_run(tmp_path, "physics", "model=constant_velocity", "none", [4.0, 4.5, 4.9], model="ConstantVelocity")
     for seed in (0, 1, 2):

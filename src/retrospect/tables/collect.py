@@ -245,8 +245,9 @@ def collect_tables(results_dir: Path, sweeps: dict | None = None, caption: str =
             parts.append(buffer_table(title, full, _refs(physics, recs)))
             figures.plot_buffer(full, [r for r in borrowed if r["head"] == "none"], fig_dir / f"{d}.png", title)
         else:
-            shown = recs + [r for r in borrowed if is_baseline(r) and not any(is_baseline(x) for x in recs)]
             refs = _refs(physics, recs)
+            shown = recs + [r for r in borrowed if is_baseline(r) and not any(is_baseline(x) for x in recs)
+                            and not any(r is x for x in refs)]  # a physics baseline is a reference row already
             reference = [r for src in _list(spec.get("reference")) for r in records.get(src, [])] or None
             parts.append(main_table(title, refs + shown, refs + shown + borrowed, reference))
             figures.plot_steps(shown, refs, fig_dir / f"{d}_per_step.png", title)
