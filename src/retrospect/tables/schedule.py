@@ -65,6 +65,15 @@ def nothing_on_record(name: str, seed: int) -> list[Job]:
     return []
 
 
+def dependants_of(graph: dict[Unit, list[Unit]]) -> dict[Unit, list[Unit]]:
+    """Each unit's dependants: the graph's edges the other way round."""
+    dependants: dict[Unit, list[Unit]] = defaultdict(list)
+    for unit, deps in graph.items():
+        for dep in deps:
+            dependants[dep].append(unit)
+    return dependants
+
+
 def settled(graph: dict[Unit, list[Unit]], plan_record: Callable[[str, int], list[Job]],
             on_record: Callable[[Job], bool]) -> tuple[set[Unit], set[Unit]]:
     """The units with nothing to run, and those that must run again although on record.
@@ -73,10 +82,7 @@ def settled(graph: dict[Unit, list[Unit]], plan_record: Callable[[str, int], lis
     would have those to evaluate too) and every unit that depends on it has nothing to run either (else that one
     needs its checkpoints: it must run again, its jobs on record included).
     """
-    dependants: dict[Unit, list[Unit]] = defaultdict(list)
-    for unit, deps in graph.items():
-        for dep in deps:
-            dependants[dep].append(unit)
+    dependants = dependants_of(graph)
 
     def all_on_record(unit: Unit) -> bool:
         try:
@@ -180,10 +186,7 @@ def run_sweeps(sweeps: dict[str, dict], seeds: list[int], plan: Callable[[str, i
     order = {name: i for i, name in enumerate(sweeps)}
     slots = Slots(max(1, cores), closed=True)
     starting, lock = {u for u, deps in graph.items() if not deps}, threading.Lock()
-    dependants: dict[Unit, list[Unit]] = defaultdict(list)
-    for u, deps in graph.items():
-        for dep in deps:
-            dependants[dep].append(u)
+    dependants = dependants_of(graph)
     done: dict[Unit, Future] = {}
 
     def queued(u: Unit) -> None:
