@@ -37,9 +37,14 @@ class Recorder:
             self.published.append(str(run_dir) + (" (again)" if job.again else ""))
 
 
-def jobs_of(names: dict[str, list[str]]):
-    """Each sweep's job names; ``{seed}`` in a name becomes the unit's seed."""
-    return lambda sweep, seed: [Job("train", sweep, n.format(seed=seed)) for n in names[sweep]]
+def jobs_of(names: dict[str, list[str]], kinds: dict[str, str] | None = None):
+    """Each sweep's job names, ``name < source`` for a job that reads another run; ``{seed}`` becomes the unit's seed."""
+
+    def job(sweep: str, entry: str) -> Job:
+        name, _, source = (part.strip() for part in entry.partition("<"))
+        return Job((kinds or {}).get(sweep, "train"), sweep, name, source=source)
+
+    return lambda sweep, seed: [job(sweep, n.format(seed=seed)) for n in names[sweep]]
 
 
 def test_a_sweep_waits_for_its_sources_while_independent_sweeps_run_beside_them():
@@ -144,9 +149,10 @@ def test_units_on_record_are_skipped_unless_a_unit_that_depends_on_them_still_ru
     # a new machine: the run directories are gone, the published record stays
     sweeps = {"physics": {}, "converge": {}, "main": {"of": "converge"}, "blank": {"eval": [], "of": "main"},
               "budget": {"of": "converge"}}  # fmt: skip
-    names = {"physics": ["cv"], "converge": ["seed=0"], "main": ["head=ret_c", "head=ret_s"], "blank": ["head=ret_c"],
-             "budget": ["epochs=001", "epochs=002"]}  # fmt: skip
-    plan = jobs_of(names)
+    names = {"physics": ["cv"], "converge": ["seed=0"], "main": ["head=ret_c < converge/seed=0", "head=ret_s < converge/seed=0"],
+             "blank": ["head=ret_c < main/head=ret_c"],
+             "budget": ["epochs=001 < converge/seed=0", "epochs=002 < converge/seed=0"]}  # fmt: skip
+    plan = jobs_of(names, {"blank": "eval"})
 
     last = Recorder(0.01)
 
@@ -157,22 +163,24 @@ def test_units_on_record_are_skipped_unless_a_unit_that_depends_on_them_still_ru
                    on_record=lambda j: f"{j.into}/{j.name}" in record)  # fmt: skip
         return sorted(rec.spans)
 
-    everything = {f"{k}/{n}" for k, v in names.items() for n in v}
+    everything = {j.key for sweep in names for j in plan(sweep, 0)}
     assert run(everything) == []
-    # blank is not on record: main runs again for its checkpoints, and so does converge for main's predictor;
-    # budget's first rung, on record, is not rerun (nothing depends on budget), nor is physics
+    # blank is not on record: the main run it reads runs again for its checkpoint, and so does converge for that
+    # run's predictor; main's other head is not rerun (nothing reads it), nor is budget's first rung, nor physics
     missing = {"blank/head=ret_c", "budget/epochs=002"}
-    assert run(everything - missing) == ["blank/head=ret_c", "budget/epochs=002", "converge/seed=0",
-                                         "main/head=ret_c", "main/head=ret_s"]  # fmt: skip
+    assert run(everything - missing) == ["blank/head=ret_c", "budget/epochs=002", "converge/seed=0", "main/head=ret_c"]
     # those run again for their checkpoints keep their record (the publisher only compares)
     assert sorted(last.published) == ["blank/head=ret_c", "budget/epochs=002", "converge/seed=0 (again)",
-                                      "main/head=ret_c (again)", "main/head=ret_s (again)"]  # fmt: skip
+                                      "main/head=ret_c (again)"]  # fmt: skip
     lines = status(sweeps, [0], plan, is_done=lambda j: False, plan_record=plan,
-                   on_record=lambda j: f"{j.into}/{j.name}" in everything - missing)  # fmt: skip
+                   on_record=lambda j: j.key in everything - missing)  # fmt: skip
     assert lines == ["physics, seed 0: on record",
-                     "converge, seed 0: 0/1 done; to run (on record; run again for the units that depend on it): seed=0",
+                     "converge, seed 0: 0/1 done; to run: seed=0 (on record; again, for the runs that read it)",
                      "main, seed 0: waits for converge seed 0", "blank, seed 0: waits for main seed 0",
                      "budget, seed 0: waits for converge seed 0"]  # fmt: skip
+    # the baseline is not on record (trained anew): every run that reads it is stale, made anew, and replaces its record
+    assert run(everything - {"converge/seed=0"}) == sorted(everything - {"physics/cv"})
+    assert not any(p.endswith("(again)") for p in last.published)
 
 
 def test_the_first_job_goes_to_the_lowest_seed_and_earliest_sweep_not_to_the_first_planned():
@@ -196,7 +204,28 @@ def test_an_evaluation_on_record_runs_for_the_new_runs_of_a_sweep_that_still_run
     sweeps = {"memory": {"seeds": "all"}, "blank_memory": {"eval": [], "of": "memory"}}
     record = {"memory/ret_c,seed=1", "blank_memory/ret_c,seed=1"}
     # planned from the record: a training sweep names its whole grid, an evaluation the source runs on record
-    names = {"memory": ["ret_c,seed={seed}", "none,seed={seed}"], "blank_memory": ["ret_c,seed={seed}"]}
+    names = {"memory": ["ret_c,seed={seed}", "none,seed={seed}"],
+             "blank_memory": ["ret_c,seed={seed} < memory/ret_c,seed={seed}"]}
     graph = units(sweeps, [1], lambda sweep: set())
-    done, rerun = settled(graph, jobs_of(names), lambda j: f"{j.into}/{j.name}" in record)
-    assert done == set() and rerun == {("memory", 1)}
+    settlement = settled(graph, jobs_of(names, {"blank_memory": "eval"}), lambda j: j.key in record)
+    # only the new baseline trains; the Ret-C run is not needed again (blank's evaluation of it is on record)
+    assert settlement.done == set() and settlement.fresh == {"memory/none,seed=1"} and settlement.again == set()
+
+
+def test_a_run_warm_started_from_a_baseline_made_anew_is_stale_and_its_evaluation_too():
+    # memory_warm on record started from converge's ladder; converge is trained anew: the record cannot name its
+    # ladder, so memory_warm is planned from runs not on record, and made anew with its evaluation
+    sweeps = {"converge": {}, "memory_warm": {"of": "converge"}, "blank_memory_warm": {"eval": [], "of": "memory_warm"}}
+    record = {"memory_warm/ret_c,seed=0", "blank_memory_warm/ret_c,seed=0"}
+
+    def plan_record(sweep: str, seed: int) -> list[Job]:
+        if sweep == "memory_warm":
+            raise SweepFailed("converge/seed=0 has no checkpoint after 9 epochs on record")
+        return jobs_of({"converge": ["seed=0"], "blank_memory_warm": ["ret_c,seed=0 < memory_warm/ret_c,seed=0"]},
+                       {"blank_memory_warm": "eval"})(sweep, seed)  # fmt: skip
+
+    graph = units(sweeps, [0], lambda sweep: set())
+    settlement = settled(graph, plan_record, lambda j: j.key in record)
+    assert settlement.remade == {("memory_warm", 0), ("blank_memory_warm", 0)} and settlement.done == set()
+    warm = Job("train", "memory_warm", "ret_c,seed=0", source="converge/seed=0")
+    assert settlement.to_run(("memory_warm", 0), [warm], lambda j: j.key in record, run_again=lambda j: None) == [warm]

@@ -62,7 +62,7 @@ def test_smoke_profile_writes_every_table_and_figure(tmp_path):
     shutil.move(results / "blank", tmp_path / "blank")
     lines = status()
     assert "physics, seed 0: on record" in lines and "budget, seed 0: on record" in lines
-    assert "converge, seed 0: 0/1 done; to run (on record; run again for the units that depend on it): seed=0" in lines
+    assert "converge, seed 0: 0/1 done; to run: seed=0 (on record; again, for the runs that read it)" in lines
     assert "main, seed 0: waits for converge seed 0" in lines and "blank, seed 0: waits for main seed 0" in lines
     shutil.move(tmp_path / "blank", results / "blank")
     before = text

@@ -49,7 +49,12 @@ class Job:
     name: str
     overrides: list[str] = field(default_factory=list)
     threads: int = 1  # torch threads (OMP_NUM_THREADS)
+    source: str = ""  # the run whose checkpoint it reads (its key): the predictor it starts from, or the run it evaluates
     again: bool = False  # on record, run again only for its checkpoints: the record stays as it is
+
+    @property
+    def key(self) -> str:
+        return f"{self.into}/{self.name}"
 
     def run_dir(self, out_dir: Path) -> Path:
         return out_dir / self.into / self.name
@@ -134,6 +139,10 @@ class Runs:
     def finished(self, sweeps: list[str]) -> list[Path]:
         return [m.parent for s in sweeps for m in sorted((self.root / s).glob("*/metrics.json"))]
 
+    def key(self, run_dir: Path) -> str:
+        """The run's ``Job.key``."""
+        return run_dir.relative_to(self.root).as_posix()
+
     def checkpoint(self, run_dir: Path) -> Path:
         """The checkpoint a run's metrics.json names (best by val/minADE), also when the run directory has moved."""
         ckpt = json.loads((run_dir / "metrics.json").read_text()).get("checkpoint")
@@ -178,16 +187,18 @@ class Runs:
             return path if epochs <= trained else None
         return path if path.is_file() else None
 
-    def start_checkpoint(self, name: str, spec: dict, of: list[str], seed: int) -> Path:
-        """The predictor a sweep's jobs start from: the ``of`` run's best checkpoint, or (``from_epoch``) its ladder's."""
+    def start_checkpoint(self, name: str, spec: dict, of: list[str], seed: int) -> tuple[Path, Path]:
+        """The predictor a sweep's jobs start from, with its run: the ``of`` run's best checkpoint, or
+        (``from_epoch``) its ladder's."""
         if "from_epoch" not in spec:
-            return self.checkpoint(self.baseline(of, seed))
+            base = self.baseline(of, seed)
+            return self.checkpoint(base), base
         base = self.ladder_run(of, seed)
         ckpt = self.ladder(base, int(spec["from_epoch"]))
         if ckpt is None:
             raise PlanError(f"sweep '{name}': {base} has no checkpoint after {spec['from_epoch']} epochs "
                             f"(checkpoints/ladder/) yet; let it train that far first")  # fmt: skip
-        return ckpt
+        return ckpt, base
 
 
 def plan_sweep(name: str, spec, seeds: list[int], common: list[str], budget: list[str], runs: Runs) -> list[Job]:
@@ -213,7 +224,8 @@ def plan_sweep(name: str, spec, seeds: list[int], common: list[str], budget: lis
         for run_dir in runs.finished(of):
             if (seed := run_seed(run_dir)) in seeds:
                 ckpt = runs.checkpoint(run_dir)
-                jobs.append(Job("eval", into, run_dir.name, [f"ckpt_path='{ckpt}'", *grid, f"seed={seed}", *common]))
+                jobs.append(Job("eval", into, run_dir.name, [f"ckpt_path='{ckpt}'", *grid, f"seed={seed}", *common],
+                                source=runs.key(run_dir)))  # fmt: skip
         if not jobs:
             raise PlanError(f"sweep '{name}': no finished runs with seed in {seeds} under {of} to evaluate; "
                             f"run those sweeps first")  # fmt: skip
@@ -227,9 +239,9 @@ def plan_sweep(name: str, spec, seeds: list[int], common: list[str], budget: lis
                     jobs.append(Job(kind, into, job_name(point, swept, seed), overrides, threads))
                     continue
                 if "rungs" not in spec:
-                    ckpt = runs.start_checkpoint(name, spec, of, seed)
+                    ckpt, base = runs.start_checkpoint(name, spec, of, seed)
                     jobs.append(Job(kind, into, job_name(point, swept, seed),
-                                    [*overrides, f"system.predictor_checkpoint='{ckpt}'"], threads))  # fmt: skip
+                                    [*overrides, f"system.predictor_checkpoint='{ckpt}'"], threads, runs.key(base)))  # fmt: skip
                     continue
                 base = runs.baseline(of, seed)
                 for epochs in spec["rungs"]:
@@ -238,9 +250,9 @@ def plan_sweep(name: str, spec, seeds: list[int], common: list[str], budget: lis
                         continue  # the baseline converged before this rung (said in the table's caption)
                     rung = f"epochs={int(epochs):03d}"
                     jobs.append(Job("eval", into, f"{rung},head=none,seed={seed}",
-                                    [f"ckpt_path='{ckpt}'", f"seed={seed}", *common]))  # fmt: skip
+                                    [f"ckpt_path='{ckpt}'", f"seed={seed}", *common], source=runs.key(base)))  # fmt: skip
                     jobs.append(Job(kind, into, job_name(point, swept, seed, rung),
-                                    [*overrides, f"system.predictor_checkpoint='{ckpt}'"], threads))  # fmt: skip
+                                    [*overrides, f"system.predictor_checkpoint='{ckpt}'"], threads, runs.key(base)))  # fmt: skip
     # one baseline evaluation per rung even when several heads share it
     unique = {(j.into, j.name): j for j in jobs}
     return list(unique.values())

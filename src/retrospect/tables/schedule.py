@@ -8,9 +8,10 @@ chain (Argoverse-like, INTERACTION) meanwhile. A failed unit stops only the unit
 finish, then the failures are raised together.
 
 A machine keeps its run directories only for a while; the published record (``results_dir``, tracked) stays. So a
-job on record is not run again, unless a unit that depends on its unit still has to run: then the checkpoints are
-needed, and the unit runs again (``plan.run_again``: a training up to its best epoch), keeping its record (the same
-seed, code and threads give the same numbers; ``publish`` says if they differ).
+job on record is not run again, unless a job that still has to run reads its checkpoints: then it runs again
+(``plan.run_again``: a training up to its best epoch), keeping its record (the same seed, code and threads give the
+same numbers; ``publish`` says if they differ). A job on record whose source run is made anew is stale: it is made
+anew too and replaces its record (``settled``).
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ import threading
 from collections import defaultdict
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from retrospect.errors import RetrospectError
@@ -65,6 +66,10 @@ def nothing_on_record(name: str, seed: int) -> list[Job]:
     return []
 
 
+def mark_again(job: Job) -> Job:
+    return replace(job, again=True)
+
+
 def dependants_of(graph: dict[Unit, list[Unit]]) -> dict[Unit, list[Unit]]:
     """Each unit's dependants: the graph's edges the other way round."""
     dependants: dict[Unit, list[Unit]] = defaultdict(list)
@@ -74,32 +79,61 @@ def dependants_of(graph: dict[Unit, list[Unit]]) -> dict[Unit, list[Unit]]:
     return dependants
 
 
+@dataclass
+class Settled:
+    """What a run of the plan has to make, judged job by job from the published record (``settled``)."""
+
+    done: set[Unit] = field(default_factory=set)  # nothing to run
+    remade: set[Unit] = field(default_factory=set)  # its sources are not on record: every job is made anew
+    fresh: set[str] = field(default_factory=set)  # jobs made anew: not on record, or their source is made anew
+    again: set[str] = field(default_factory=set)  # jobs on record made again: a job made anew reads their checkpoints
+
+    def anew(self, unit: Unit, job: Job, on_record: Callable[[Job], bool]) -> bool:
+        return unit in self.remade or job.key in self.fresh or not on_record(job)
+
+    def to_run(self, unit: Unit, planned: list[Job], on_record: Callable[[Job], bool],
+               run_again: Callable[[Job], Job]) -> list[Job]:  # fmt: skip
+        """The unit's jobs to run: those made anew as they are, those on record that are needed again by ``run_again``."""
+        return [j if self.anew(unit, j, on_record) else run_again(j) for j in planned
+                if self.anew(unit, j, on_record) or j.key in self.again]  # fmt: skip
+
+
 def settled(graph: dict[Unit, list[Unit]], plan_record: Callable[[str, int], list[Job]],
-            on_record: Callable[[Job], bool]) -> tuple[set[Unit], set[Unit]]:
-    """The units with nothing to run, and those that must run again although on record.
+            on_record: Callable[[Job], bool]) -> Settled:
+    """Which jobs are made anew, which are made again, and which units have nothing to run.
 
-    A unit has nothing to run when every job of it is on record, no unit it depends on makes new runs (an evaluation
-    would have those to evaluate too) and every unit that depends on it has nothing to run either (else that one
-    needs its checkpoints: it must run again, its jobs on record included).
+    A job is made anew when it is not on record, or when the run it reads is made anew (its record is stale); a unit
+    planned from runs that are not on record makes all its jobs anew. A job on record is made again when a job made
+    anew (or again) reads its checkpoints. An evaluation of other sweeps' runs also runs when one of them makes new
+    runs (it evaluates those too). Every other unit has nothing to run.
     """
-    dependants = dependants_of(graph)
-
-    def all_on_record(unit: Unit) -> bool:
-        try:
-            jobs = plan_record(*unit)
-        except RetrospectError:  # its sources are not on record either
-            return False
-        return bool(jobs) and all(on_record(j) for j in jobs)
-
-    new_runs: set[Unit] = set()
+    s, planned = Settled(), {}
     for unit, deps in graph.items():  # sources come first
-        if not all_on_record(unit) or any(d in new_runs for d in deps):
-            new_runs.add(unit)
-    done: set[Unit] = set()
+        jobs = []
+        if not any(d in s.remade for d in deps):
+            try:
+                jobs = plan_record(*unit)
+            except RetrospectError:  # its sources are not on record either
+                pass
+        if not jobs:
+            s.remade.add(unit)
+            continue
+        planned[unit] = jobs
+        s.fresh |= {j.key for j in jobs if not on_record(j) or j.source in s.fresh}
     for unit in reversed(list(graph)):  # dependants come later
-        if unit not in new_runs and all(d in done for d in dependants[unit]):
-            done.add(unit)
-    return done, {u for u in graph if any(d not in done for d in dependants[u])}
+        if unit in s.remade:  # reads runs of its sources that the record cannot name: any of them
+            s.again |= {j.key for d in graph[unit] for j in planned.get(d, [])}
+        else:
+            s.again |= {j.source for j in planned[unit] if j.source and j.key in s.fresh | s.again}
+    s.again -= s.fresh
+
+    def evaluates_new_runs(unit: Unit) -> bool:
+        evaluation = all(j.kind == "eval" and j.source for j in planned[unit])
+        return evaluation and any(j.key in s.fresh for d in graph[unit] for j in planned.get(d, []))
+
+    s.done = {u for u, jobs in planned.items()
+              if not any(j.key in s.fresh | s.again for j in jobs) and not evaluates_new_runs(u)}  # fmt: skip
+    return s
 
 
 def status(sweeps: dict[str, dict], seeds: list[int], plan: Callable[[str, int], list[Job]],
@@ -107,8 +141,15 @@ def status(sweeps: dict[str, dict], seeds: list[int], plan: Callable[[str, int],
            plan_record: Callable[[str, int], list[Job]] = nothing_on_record,
            on_record: Callable[[Job], bool] = lambda job: False) -> list[str]:  # fmt: skip
     """Per unit, one line: its finished and total jobs, or what it waits for; nothing runs (``stage=status``)."""
+
+    def why(job: Job) -> str:
+        if job.again:
+            return " (on record; again, for the runs that read it)"
+        return " (on record, stale: its source is made anew)" if on_record(job) else ""
+
     graph, lines = units(sweeps, seeds, seeds_on_disk), []
-    finished, rerun = settled(graph, plan_record, on_record)
+    settlement = settled(graph, plan_record, on_record)
+    finished = set(settlement.done)
     for (name, seed), deps in graph.items():
         if (name, seed) in finished:
             lines.append(f"{name}, seed {seed}: on record")
@@ -122,12 +163,12 @@ def status(sweeps: dict[str, dict], seeds: list[int], plan: Callable[[str, int],
         except RetrospectError as err:  # a source outside the plan has not run yet
             lines.append(f"{name}, seed {seed}: cannot be planned yet: {err}")
             continue
-        todo = [j for j in jobs if not is_done(j) and ((name, seed) in rerun or not on_record(j))]
+        todo = [j for j in settlement.to_run((name, seed), jobs, on_record, mark_again) if not is_done(j)]
         if not todo:
             finished.add((name, seed))
+
         line = f"{name}, seed {seed}: {len(jobs) - len(todo)}/{len(jobs)} done"
-        again = " (on record; run again for the units that depend on it)" if any(map(on_record, todo)) else ""
-        lines.append(line + (f"; to run{again}: {', '.join(j.name for j in todo)}" if todo else ""))
+        lines.append(line + (f"; to run: {', '.join(j.name + why(j) for j in todo)}" if todo else ""))
     return lines
 
 
@@ -175,14 +216,14 @@ def run_sweeps(sweeps: dict[str, dict], seeds: list[int], plan: Callable[[str, i
                seeds_on_disk: Callable[[str], set[int]] = lambda sweep: set(),
                plan_record: Callable[[str, int], list[Job]] = nothing_on_record,
                on_record: Callable[[Job], bool] = lambda job: False,
-               run_again: Callable[[Job], Job] = lambda job: replace(job, again=True)) -> None:  # fmt: skip
+               run_again: Callable[[Job], Job] = mark_again) -> None:  # fmt: skip
     """Plan each unit once its dependencies are done, run its jobs on the shared cores, publish each finished run;
     units on record are skipped (``settled``). Jobs go by seed, then by the profile's order: a seed's chain
     (baseline, heads, their evaluations) finishes before the next seed's baseline takes the cores, so a session that
     ends early leaves whole results, not many half-trained runs. The cores are handed out only while no unit that
     can start has still to queue its jobs (at the start, and when a unit's last job ends: its dependants go next)."""
     graph = units(sweeps, seeds, seeds_on_disk)
-    finished, rerun = settled(graph, plan_record, on_record)
+    settlement = settled(graph, plan_record, on_record)
     order = {name: i for i, name in enumerate(sweeps)}
     slots = Slots(max(1, cores), closed=True)
     starting, lock = {u for u, deps in graph.items() if not deps}, threading.Lock()
@@ -212,15 +253,15 @@ def run_sweeps(sweeps: dict[str, dict], seeds: list[int], plan: Callable[[str, i
         for dep in graph[(name, seed)]:
             if done[dep].exception() is not None:
                 raise SweepFailed(f"sweep '{name}' seed {seed} not run: sweep '{dep[0]}' seed {dep[1]} it depends on failed")
-        if (name, seed) in finished:
+        if (name, seed) in settlement.done:
             log.info("sweep %s, seed %d: on record", name, seed)
             return
         planned = plan(name, seed)
-        again = (name, seed) in rerun
-        jobs = [run_again(j) if again and on_record(j) else j for j in planned if again or not on_record(j)]
-        recorded = sum(map(on_record, planned))
-        log.info("sweep %s, seed %d: %d jobs%s", name, seed, len(jobs), f" ({recorded} on record: "
-                 + ("run again for the units that depend on them)" if again else "skipped)") if recorded else "")  # fmt: skip
+        jobs = settlement.to_run((name, seed), planned, on_record, run_again)
+        again, stale = sum(j.again for j in jobs), sum(on_record(j) and not j.again for j in jobs)
+        log.info("sweep %s, seed %d: %d of %d jobs (on record: %d run again for the runs that read them, %d stale, "
+                 "made anew, %d skipped)", name, seed, len(jobs), len(planned), again, stale,
+                 sum(map(on_record, planned)) - again - stale)  # fmt: skip
         errors, priorities = [], [(seed, order[name], i) for i in range(len(jobs))]
         for priority in priorities:
             slots.queue(priority)
