@@ -1,5 +1,6 @@
 """PNG figures of the tables: minADE per rollout step (paper Fig. 1 / Fig. 4), the buffer-length ablation (Fig. 5),
-the gain against the training budget, and a baseline's validation curve; physics references drawn dashed.
+the gain against the training budget, and a baseline's validation curve; physics references in grey, each in its
+own dash pattern.
 
 Built without pyplot (an Agg canvas per figure), so they are safe anywhere.
 """
@@ -61,8 +62,13 @@ def physics_label(r: dict) -> str:
     return f"{parts.get('model', r.get('model', 'physics'))} (K={r['K']})"
 
 
+def physics_style(r: dict, i: int) -> dict:
+    """The i-th physics reference's line: grey, each in its own dash pattern so the legend tells them apart."""
+    return {"ls": ("--", ":", "-.")[i % 3], "color": "0.5", "label": physics_label(r)}
+
+
 def plot_steps(recs: list[dict], physics: list[dict], path: Path, title: str) -> None:
-    """minADE per rollout step of each model (mean over seeds), physics references dashed."""
+    """minADE per rollout step of each model (mean over seeds), physics references in grey."""
     fig, (ax,) = _figure()
     by: dict[tuple, list[dict]] = defaultdict(list)
     for r in recs:
@@ -71,8 +77,8 @@ def plot_steps(recs: list[dict], physics: list[dict], path: Path, title: str) ->
         steps = _mean(runs)
         name = label(head) + (f" + memory (M={memory})" if memory else "")
         ax.plot(range(1, len(steps) + 1), steps, marker="o", label=f"{name} ({model}, n={len(runs)})")
-    for r in physics:
-        ax.plot(range(1, len(r["minADE"]) + 1), r["minADE"], ls="--", color="0.5", label=physics_label(r))
+    for i, r in enumerate(physics):
+        ax.plot(range(1, len(r["minADE"]) + 1), r["minADE"], **physics_style(r, i))
     ax.set_xlabel("rollout step")
     ax.set_ylabel("minADE (m)")
     _save(fig, [ax], path, title)
@@ -90,8 +96,8 @@ def plot_curves(recs: list[dict], physics: list[dict], path: Path, title: str) -
         curve = read_curve(r)
         if curve is not None:
             ax.plot(curve["epoch"] + 1, curve["val/minADE"], marker="o", label=f"seed {r.get('seed')}")
-    for r in physics:
-        ax.axhline(r["minADE"][-1], ls="--", color="0.5", label=physics_label(r))
+    for i, r in enumerate(physics):
+        ax.axhline(r["minADE"][-1], **physics_style(r, i))
     ax.set_xlabel("epoch")
     ax.set_ylabel("val minADE, final step (m)")
     _save(fig, [ax], path, title)
@@ -118,8 +124,8 @@ def plot_budget(recs: list[dict], physics: list[dict], path: Path, title: str) -
             gain = [(row["none"], 100 * (1 - row[h] / row["none"])) for row in rows.values() if h in row and "none" in row]
             if gain:
                 right.plot(*zip(*gain), marker="o", color=color(h), label=label(h))
-    for r in physics:
-        left.axhline(r["minADE"][-1], ls="--", color="0.5", label=physics_label(r))
+    for i, r in enumerate(physics):
+        left.axhline(r["minADE"][-1], **physics_style(r, i))
     left.set_xscale("log", base=2)
     left.set_xlabel("baseline training epochs")
     left.set_ylabel("val minADE, final step (m)")
