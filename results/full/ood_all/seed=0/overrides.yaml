@@ -1,0 +1,4 @@
+- data=sumo
+- ckpt_path='/work/persist/tables/full/converge/seed=0/checkpoints/epoch015.ckpt'
+- eval.agent_dropout=1.0
+- seed=0

@@ -1,0 +1,4 @@
+- data=sumo
+- ckpt_path='/work/persist/tables/full/main/head=ret_s,seed=0/checkpoints/epoch017.ckpt'
+- eval=ood_nearest
+- seed=0
