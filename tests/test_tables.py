@@ -60,12 +60,14 @@ def test_two_stage_sweeps_take_the_same_seeds_baseline_and_its_ladder(tmp_path):
     assert f"system.predictor_checkpoint='{tmp_path}/converge/seed=1/checkpoints/epoch1.ckpt'" in jobs[1].overrides
     rungs = plan_sweep("budget", {"train": ["head=ret_s,ret_c"], "of": "converge", "rungs": [1, 2, 8]}, [0, 1], [],
                        [], Runs(tmp_path))  # fmt: skip
-    # rung 8 is beyond the ladder (the baseline stopped earlier): skipped; one baseline evaluation per rung
+    # rung 8 is beyond the ladder (the baseline stopped earlier): skipped; one baseline evaluation per rung; rung by
+    # rung, so a session that ends early leaves the first rungs whole
     assert [(j.kind, j.name) for j in rungs] == [
         ("eval", "epochs=001,head=none,seed=0"), ("train", "epochs=001,head=ret_s,seed=0"),
-        ("eval", "epochs=002,head=none,seed=0"), ("train", "epochs=002,head=ret_s,seed=0"),
-        ("train", "epochs=001,head=ret_c,seed=0"), ("train", "epochs=002,head=ret_c,seed=0")]  # fmt: skip
-    assert any(o.endswith("ladder/epoch001.ckpt'") for o in rungs[3].overrides)
+        ("train", "epochs=001,head=ret_c,seed=0"), ("eval", "epochs=002,head=none,seed=0"),
+        ("train", "epochs=002,head=ret_s,seed=0"), ("train", "epochs=002,head=ret_c,seed=0")]  # fmt: skip
+    assert any(o.endswith("ladder/epoch001.ckpt'") for o in rungs[4].overrides)
+    assert {j.source for j in rungs} == {"converge/seed=0"}
     evals = plan_sweep("ood", {"eval": ["eval=ood"], "of": ["converge"]}, [0, 1], [], [], Runs(tmp_path))
     assert [j.name for j in evals] == ["seed=0", "seed=1"] and "seed=1" in evals[1].overrides
     # the scheduler plans seed by seed: an evaluation unit takes the source runs of its seed only
