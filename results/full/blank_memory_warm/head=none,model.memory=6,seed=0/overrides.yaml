@@ -1,4 +1,0 @@
-- data=sumo
-- ckpt_path='/work/persist/tables/full/memory_warm/head=none,model.memory=6,seed=0/checkpoints/epoch001.ckpt'
-- eval.blank_buffer=true
-- seed=0

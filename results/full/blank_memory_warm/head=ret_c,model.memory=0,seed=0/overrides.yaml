@@ -1,4 +1,0 @@
-- data=sumo
-- ckpt_path='/work/persist/tables/full/memory_warm/head=ret_c,model.memory=0,seed=0/checkpoints/epoch000.ckpt'
-- eval.blank_buffer=true
-- seed=0
