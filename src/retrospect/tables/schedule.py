@@ -259,9 +259,9 @@ def run_sweeps(sweeps: dict[str, dict], seeds: list[int], plan: Callable[[str, i
         planned = plan(name, seed)
         jobs = settlement.to_run((name, seed), planned, on_record, run_again)
         again, stale = sum(j.again for j in jobs), sum(on_record(j) and not j.again for j in jobs)
-        log.info("sweep %s, seed %d: %d of %d jobs (on record: %d run again for the runs that read them, %d stale, "
-                 "made anew, %d skipped)", name, seed, len(jobs), len(planned), again, stale,
-                 sum(map(on_record, planned)) - again - stale)  # fmt: skip
+        log.info("sweep %s, seed %d: %d of %d jobs to run (of those on record: %d skipped, %d run again for the runs "
+                 "that read them, %d stale and made anew)", name, seed, len(jobs), len(planned),
+                 sum(map(on_record, planned)) - again - stale, again, stale)  # fmt: skip
         errors, priorities = [], [(seed, order[name], i) for i in range(len(jobs))]
         for priority in priorities:
             slots.queue(priority)
