@@ -120,6 +120,30 @@ def test_a_run_published_again_with_other_numbers_is_reported(tmp_path, caplog):
     assert json.loads(record.read_text())["minADE"][-1] == 0.7
 
 
+def test_a_record_made_from_an_earlier_run_of_its_source_is_stale(tmp_path):
+    from retrospect.tables.runner import on_record, publish
+
+    results, machines = tmp_path / "results", iter(range(10))
+
+    def made(sweep: str, name: str, head: str, ade: list[float], source: str = "") -> None:
+        out = tmp_path / f"machine{next(machines)}"  # each run on a machine of its own, published to one record
+        publish(write_run(out, sweep, name, head, ade), out, results, source=source)
+
+    warm = Job("train", "memory_warm", "head=ret_c,seed=0", source="converge/seed=0")
+    made("converge", "seed=0", "none", [1.0, 0.9])
+    made("memory_warm", warm.name, "ret_c", [0.8, 0.7], warm.source)
+    assert on_record(warm, results)
+    # the baseline is trained anew under the same name: the warm start's record read the earlier one
+    made("converge", "seed=0", "none", [1.0, 0.85])
+    assert not on_record(warm, results)
+    made("memory_warm", warm.name, "ret_c", [0.8, 0.65], warm.source)
+    assert on_record(warm, results)
+    # a record published before sources were written down cannot tell: it stays
+    (results / "memory_warm" / warm.name / "source.json").unlink()
+    made("converge", "seed=0", "none", [1.0, 0.8])
+    assert on_record(warm, results) and not on_record(Job("train", "main", "head=ret_c,seed=0"), results)
+
+
 def test_a_training_on_record_runs_again_only_to_its_best_epoch(tmp_path):
     write_run(tmp_path, "converge", "seed=0", "none", [1, 1, 1], checkpoint="/gone/converge/seed=0/checkpoints/epoch013.ckpt")
     job = run_again(Job("train", "converge", "seed=0", ["experiment=sumo_converge", "seed=0"], threads=2), tmp_path)

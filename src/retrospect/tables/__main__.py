@@ -20,7 +20,7 @@ from retrospect.cli_errors import report_named_errors
 from retrospect.config.schema import project_root, register_configs
 from retrospect.tables.collect import collect_tables
 from retrospect.tables.plan import PlanError, Runs, plan_sweep, run_again, run_seed
-from retrospect.tables.runner import publish, run_job
+from retrospect.tables.runner import on_record, publish, run_job
 from retrospect.tables.schedule import run_sweeps, status
 
 log = logging.getLogger("retrospect.tables")
@@ -43,14 +43,14 @@ def planner(cfg: DictConfig, sweeps: dict, out_dir: Path, results_dir: Path) -> 
         return lambda name, seed: plan_sweep(name, sweeps[name], [seed], list(cfg.profile.common), budgets.get(name, []), runs)
 
     return {"seeds": list(cfg.profile.seeds), "plan": planned_from(local), "plan_record": planned_from(record),
-            "on_record": lambda job: job.finished(results_dir),
+            "on_record": lambda job: on_record(job, results_dir),
             "seeds_on_disk": lambda sweep: {run_seed(d) for runs in (local, record) for d in runs.finished([sweep])}}  # fmt: skip
 
 
 def run_experiments(cfg: DictConfig, sweeps: dict, out_dir: Path, results_dir: Path) -> None:
     """Every sweep of the profile, seed by seed, each once the runs it depends on have finished (tables/schedule.py)."""
     run_sweeps(sweeps, **planner(cfg, sweeps, out_dir, results_dir), run_job=lambda job: run_job(job, out_dir),
-               publish=lambda job, run_dir: publish(run_dir, out_dir, results_dir, keep_record=job.again),
+               publish=lambda job, run_dir: publish(run_dir, out_dir, results_dir, keep_record=job.again, source=job.source),
                run_again=lambda job: run_again(job, results_dir), cores=cfg.cores)
 
 

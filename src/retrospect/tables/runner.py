@@ -3,11 +3,13 @@
 Each job is a subprocess (``retrospect.train resume=true`` or ``retrospect.eval``) into its own run directory under
 ``out_dir`` (checkpoints, logs: not tracked). A finished run's small files are copied to ``results_dir``, which is
 tracked, so the tables rebuild on a fresh clone: metrics.json, per_scenario.npz, the composed config and overrides,
-and the validation curve (curve.csv).
+the validation curve (curve.csv), and which run it read (source.json: a record made from an earlier run of its
+source is stale).
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import logging
 import os
@@ -71,9 +73,29 @@ def validation_curve(run_dir: Path) -> pd.DataFrame | None:
     return val.drop(columns="step").reset_index(drop=True)
 
 
-def publish(run_dir: Path, out_dir: Path, results_dir: Path, keep_record: bool = False) -> Path:
-    """Copy a finished run's small files to ``results_dir`` under the same relative path; with ``keep_record`` (a
-    run made again for its checkpoints) only compare its numbers with the record's."""
+def fingerprint(results_dir: Path, key: str) -> str | None:
+    """What identifies the published run ``key``: a hash of its numbers (a run made anew under the same name differs)."""
+    metrics = results_dir / key / "metrics.json"
+    if not metrics.is_file():
+        return None
+    return hashlib.sha256(json.dumps(json.loads(metrics.read_text())["minADE"]).encode()).hexdigest()[:16]
+
+
+def on_record(job: Job, results_dir: Path) -> bool:
+    """Published, and made from the run of its source that is on record now: a record made from an earlier run of
+    the same name (a baseline trained anew since) is stale. Records without ``source.json`` cannot tell: kept."""
+    if not job.finished(results_dir):
+        return False
+    read = job.run_dir(results_dir) / "source.json"
+    if not job.source or not read.is_file():
+        return True
+    return json.loads(read.read_text()).get("fingerprint") == fingerprint(results_dir, job.source)
+
+
+def publish(run_dir: Path, out_dir: Path, results_dir: Path, keep_record: bool = False, source: str = "") -> Path:
+    """Copy a finished run's small files to ``results_dir`` under the same relative path, with the fingerprint of the
+    ``source`` run it read (``source.json``); with ``keep_record`` (a run made again for its checkpoints) only compare
+    its numbers with the record's."""
     target = results_dir / run_dir.relative_to(out_dir)
     if (target / "metrics.json").is_file():  # run again on a new machine: the record should not change
         before, now = (json.loads((d / "metrics.json").read_text())["minADE"] for d in (target, run_dir))
@@ -82,10 +104,12 @@ def publish(run_dir: Path, out_dir: Path, results_dir: Path, keep_record: bool =
         if keep_record:
             return target
     target.mkdir(parents=True, exist_ok=True)
-    for source, name in PUBLISHED.items():
-        if (run_dir / source).is_file():
-            shutil.copyfile(run_dir / source, target / name)
+    for path, name in PUBLISHED.items():
+        if (run_dir / path).is_file():
+            shutil.copyfile(run_dir / path, target / name)
     curve = validation_curve(run_dir)
     if curve is not None:
         curve.to_csv(target / "curve.csv", index=False)
+    if source and (stamp := fingerprint(results_dir, source)):
+        (target / "source.json").write_text(json.dumps({"run": source, "fingerprint": stamp}) + "\n")
     return target
