@@ -166,7 +166,6 @@ def status(sweeps: dict[str, dict], seeds: list[int], plan: Callable[[str, int],
         todo = [j for j in settlement.to_run((name, seed), jobs, on_record, mark_again) if not is_done(j)]
         if not todo:
             finished.add((name, seed))
-
         line = f"{name}, seed {seed}: {len(jobs) - len(todo)}/{len(jobs)} done"
         lines.append(line + (f"; to run: {', '.join(j.name + why(j) for j in todo)}" if todo else ""))
     return lines
