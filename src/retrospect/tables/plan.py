@@ -254,7 +254,7 @@ def plan_sweep(name: str, spec, seeds: list[int], common: list[str], budget: lis
                     jobs.append(Job(kind, into, job_name(point, swept, seed, rung),
                                     [*overrides, f"system.predictor_checkpoint='{ckpt}'"], threads, runs.key(base)))  # fmt: skip
     # one baseline evaluation per rung even when several heads share it
-    unique = list({(j.into, j.name): j for j in jobs}.values())
+    unique = list({j.key: j for j in jobs}.values())
     if "rungs" in spec:  # rung by rung, every head of a rung before the next (the order is the scheduler's priority)
         unique.sort(key=lambda j: j.name.partition(",")[0])
     return unique
