@@ -142,6 +142,12 @@ def test_a_record_made_from_an_earlier_run_of_its_source_is_stale(tmp_path):
     (results / "memory_warm" / warm.name / "source.json").unlink()
     made("converge", "seed=0", "none", [1.0, 0.8])
     assert on_record(warm, results) and not on_record(Job("train", "main", "head=ret_c,seed=0"), results)
+    # ... until it is made again for its checkpoints: the same numbers came from the source on record now
+    out = tmp_path / "machine_again"
+    publish(write_run(out, "memory_warm", warm.name, "ret_c", [0.8, 0.65]), out, results, keep_record=True, source=warm.source)
+    assert on_record(warm, results)
+    made("converge", "seed=0", "none", [1.0, 0.75])
+    assert not on_record(warm, results)
 
 
 def test_a_training_on_record_runs_again_only_to_its_best_epoch(tmp_path):

@@ -102,6 +102,8 @@ def publish(run_dir: Path, out_dir: Path, results_dir: Path, keep_record: bool =
         if before != now:
             log.warning("%s reran with other numbers than its record: minADE %s, was %s", run_dir, now, before)
         if keep_record:
+            if before == now and not (target / "source.json").is_file():  # the same numbers: read the same source
+                stamp_source(target, results_dir, source)
             return target
     target.mkdir(parents=True, exist_ok=True)
     for path, name in PUBLISHED.items():
@@ -110,6 +112,11 @@ def publish(run_dir: Path, out_dir: Path, results_dir: Path, keep_record: bool =
     curve = validation_curve(run_dir)
     if curve is not None:
         curve.to_csv(target / "curve.csv", index=False)
+    stamp_source(target, results_dir, source)
+    return target
+
+
+def stamp_source(target: Path, results_dir: Path, source: str) -> None:
+    """Write which run the record ``target`` read (``source.json``), if it read one that is on record."""
     if source and (stamp := fingerprint(results_dir, source)):
         (target / "source.json").write_text(json.dumps({"run": source, "fingerprint": stamp}) + "\n")
-    return target
