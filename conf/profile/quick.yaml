@@ -13,19 +13,26 @@ experiments: [physics, converge, main, blank, ood, ood_nearest, ood_all, ood_lea
 common: ["data.limit_train=400", "data.limit_val=400"]
 overrides:
   converge: ["trainer.max_epochs=4"]
-  main: ["trainer.max_epochs=5"]
+  main: ["trainer.max_epochs=3"]
   budget: ["trainer.max_epochs=3"]
   buffer: ["trainer.max_epochs=3"]
   one_stage: ["trainer.max_epochs=3"]
   physics_retro: ["trainer.max_epochs=3"]
-  converge_dense: ["trainer.max_epochs=4"]
-  dense: ["trainer.max_epochs=5"]
+  converge_dense: ["trainer.max_epochs=3"]
+  dense: ["trainer.max_epochs=3"]
   converge_av: ["trainer.max_epochs=2", "data.limit_train=200"]  # validation: the 400 of common, as every table's run
-  argoverse: ["trainer.max_epochs=3", "data.limit_train=200"]
+  argoverse: ["trainer.max_epochs=2", "data.limit_train=200"]
   converge_interaction: ["trainer.max_epochs=3"]
-  interaction: ["trainer.max_epochs=4"]
+  interaction: ["trainer.max_epochs=3"]
   memory: ["trainer.max_epochs=2", "data.limit_train=200"]  # validation on the 400 of the blank-buffer evaluation
   memory_interaction: ["trainer.max_epochs=2", "data.limit_train=200"]
   memory_warm: ["trainer.max_epochs=1", "data.limit_train=200"]
 sweeps:
   memory_warm: {from_epoch: 2}  # the quick converge run trains 4 epochs
+  # On these small slices a second thread barely speeds a baseline up (start-up and data loading weigh), and with
+  # two the other chains wait for it: one thread each, so two chains train side by side.
+  converge: {threads: 1}
+  converge_dense: {threads: 1}
+  converge_av: {threads: 1}
+  converge_interaction: {threads: 1}
+  one_stage: {threads: 1}
