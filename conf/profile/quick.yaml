@@ -1,5 +1,5 @@
-# Every table and figure of the full profile in <= 45 minutes on 2 cores (measured: 36 min from a clean clone, set-up
-# included, 2026-12-15): small slices of the data, few epochs, one seed. The numbers show the pipeline works, not the method's gain (the caption of tables.md says so).
+# Every table and figure of the full profile in <= 45 minutes on 2 cores, from a clean clone, set-up and data
+# generation included (measured in README.md): small slices of the data, few epochs, one seed. The numbers show the pipeline works, not the method's gain (the caption of tables.md says so).
 name: quick
 caption: "Profile `quick`: small budgets (400 training scenarios, 200 for the Argoverse-like and memory sweeps; 400 validation scenarios; few epochs; one seed); these numbers check the pipeline, they do not measure the method."
 seeds: [0]
@@ -14,18 +14,18 @@ common: ["data.limit_train=400", "data.limit_val=400"]
 overrides:
   converge: ["trainer.max_epochs=4"]
   main: ["trainer.max_epochs=3"]
-  budget: ["trainer.max_epochs=3"]
-  buffer: ["trainer.max_epochs=3"]
-  one_stage: ["trainer.max_epochs=3"]
-  physics_retro: ["trainer.max_epochs=3"]
+  budget: ["trainer.max_epochs=2"]
+  buffer: ["trainer.max_epochs=2"]
+  one_stage: ["trainer.max_epochs=2"]
+  physics_retro: ["trainer.max_epochs=2"]
   converge_dense: ["trainer.max_epochs=3"]
   dense: ["trainer.max_epochs=3"]
   converge_av: ["trainer.max_epochs=2", "data.limit_train=200"]  # validation: the 400 of common, as every table's run
   argoverse: ["trainer.max_epochs=2", "data.limit_train=200"]
   converge_interaction: ["trainer.max_epochs=3"]
   interaction: ["trainer.max_epochs=3"]
-  memory: ["trainer.max_epochs=2", "data.limit_train=200"]  # validation on the 400 of the blank-buffer evaluation
-  memory_interaction: ["trainer.max_epochs=2", "data.limit_train=200"]
+  memory: ["trainer.max_epochs=1", "data.limit_train=200"]  # validation on the 400 of the blank-buffer evaluation
+  memory_interaction: ["trainer.max_epochs=1", "data.limit_train=200"]
   memory_warm: ["trainer.max_epochs=1", "data.limit_train=200"]
 sweeps:
   memory_warm: {from_epoch: 2}  # the quick converge run trains 4 epochs
