@@ -8,7 +8,7 @@ early_stopping:
   _target_: lightning.pytorch.callbacks.EarlyStopping
   monitor: val/minADE
   mode: min
-  min_delta: 0.01  # metres: about 1 % of a converged minADE
+  min_delta: 0.01  # metres: about 1 % of a converged SUMO minADE (~0.84 m); experiments on smaller errors lower it
   patience: 3
 ladder:
   _target_: lightning.pytorch.callbacks.ModelCheckpoint

@@ -9,3 +9,6 @@ defaults:
 
 K: 6
 B: 6
+callbacks:
+  early_stopping:
+    min_delta: 0.005  # metres: ~1 % of its minADE (~0.45 m after 2 epochs; SUMO is ~0.84 m converged)

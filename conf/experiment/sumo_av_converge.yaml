@@ -9,3 +9,6 @@ defaults:
 
 K: 6
 B: 4
+callbacks:
+  early_stopping:
+    min_delta: 0.005  # metres: ~1 % of its minADE (3 s horizon: about half of the nuScenes-like profile's)
