@@ -237,6 +237,7 @@ def test_every_table_kind_with_seeds_intervals_and_physics_rows(tmp_path):
         d = write_run(tmp_path, "converge", f"seed={seed}", "none", base.mean(0).tolist(), seed=seed,
                       per_scenario=base, predictor_epochs=9)  # fmt: skip
         (d / "curve.csv").write_text("epoch,val/minADE\n0,3.0\n1,2.5\n2,2.1\n3,2.099\n")
+        (d / "config.yaml").write_text("callbacks:\n  early_stopping:\n    min_delta: 0.005\n    patience: 3\n")
         write_run(tmp_path, "main", f"head=ret_c,seed={seed}", "ret_c", (base * 0.8).mean(0).tolist(), seed=seed,
                   per_scenario=base * 0.8, predictor_epochs=9)  # fmt: skip
         write_run(tmp_path, "main", f"head=ret_s,seed={seed}", "ret_s", base.mean(0).tolist(), seed=seed,
@@ -259,6 +260,7 @@ def test_every_table_kind_with_seeds_intervals_and_physics_rows(tmp_path):
     assert "contains 0" in next(line for line in main.splitlines() if line.startswith("| Ret-S"))
     # the curve: last epoch's change against the best before it
     assert "| 0 | 4 |" in text and "-0.05 %" in text
+    assert "EarlyStopping stops once 3 epochs in a row miss the best by 0.005 m." in text  # read from the run's config
     # budget rows by predictor epochs, the converged seed-0 point borrowed from converge/main
     budget = text.split("### Budget")[1].split("###")[0]
     assert "| 1 | 3.000 |" in budget and "| 9 |" in budget and "-50.0 %" in budget

@@ -14,6 +14,7 @@ from collections import defaultdict
 from pathlib import Path
 
 import pandas as pd
+from omegaconf import OmegaConf
 
 from retrospect import heads
 from retrospect.tables import figures
@@ -169,8 +170,16 @@ def curve_table(title: str, recs: list[dict], refs: list[dict]) -> str:
         change = f"{100 * (v[-1] / min(v[:-1]) - 1):+.2f} %" if len(v) > 1 else "-"
         lines.append(f"| {r.get('seed')} | {len(v)} | {r['minADE'][-1]:.3f} | {change} | "
                      f"{' / '.join(f'{x:.3f}' for x in v)} |")  # fmt: skip
-    return "\n".join(lines + ["", "Last epoch's change: its val minADE against the best before it (EarlyStopping "
-                              "stops once 3 epochs in a row miss the best by 0.01 m).", ""])  # fmt: skip
+    stops = sorted({s for r in recs if (s := early_stopping(r))})
+    rule = f"; EarlyStopping stops once {' / '.join(stops)}" if stops else ""
+    return "\n".join(lines + ["", f"Last epoch's change: its val minADE against the best before it{rule}.", ""])
+
+
+def early_stopping(rec: dict) -> str:
+    """The run's stopping rule, from its composed config: '3 epochs in a row miss the best by 0.01 m'."""
+    path = Path(rec["run_dir"]) / "config.yaml"
+    stop = (OmegaConf.load(path).get("callbacks") or {}).get("early_stopping") if path.is_file() else None
+    return f"{stop.patience} epochs in a row miss the best by {stop.min_delta:g} m" if stop else ""
 
 
 def budget_table(title: str, recs: list[dict], refs: list[dict]) -> str:
