@@ -11,4 +11,4 @@ K: 6
 B: 6
 callbacks:
   early_stopping:
-    min_delta: 0.005  # metres: ~1 % of its minADE (~0.45 m after 2 epochs; SUMO is ~0.84 m converged)
+    min_delta: 0.005  # metres: 0.01 m (SUMO's ~1 %) is ~5 % of the 0.215 m this baseline has after 14 epochs; this ~2 %

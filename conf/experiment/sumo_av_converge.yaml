@@ -11,4 +11,4 @@ K: 6
 B: 4
 callbacks:
   early_stopping:
-    min_delta: 0.005  # metres: ~1 % of its minADE (3 s horizon: about half of the nuScenes-like profile's)
+    min_delta: 0.005  # metres: its 3 s horizon has smaller errors than the 6 s of the nuScenes-like profile
