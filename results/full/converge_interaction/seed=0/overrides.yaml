@@ -1,0 +1,4 @@
+- experiment=interaction_converge
+- seed=0
+- resume=true
+- trainer.enable_progress_bar=false
