@@ -38,11 +38,13 @@ class Recorder:
 
 
 def jobs_of(names: dict[str, list[str]], kinds: dict[str, str] | None = None):
-    """Each sweep's job names, ``name < source`` for a job that reads another run; ``{seed}`` becomes the unit's seed."""
+    """Each sweep's job names, ``name < source`` for a job that reads another run (``source@N``: its ladder after N
+    epochs); ``{seed}`` becomes the unit's seed."""
 
     def job(sweep: str, entry: str) -> Job:
         name, _, source = (part.strip() for part in entry.partition("<"))
-        return Job((kinds or {}).get(sweep, "train"), sweep, name, source=source)
+        source, _, epochs = source.partition("@")
+        return Job((kinds or {}).get(sweep, "train"), sweep, name, source=source, reads_epochs=int(epochs) if epochs else None)
 
     return lambda sweep, seed: [job(sweep, n.format(seed=seed)) for n in names[sweep]]
 
@@ -228,4 +230,26 @@ def test_a_run_warm_started_from_a_baseline_made_anew_is_stale_and_its_evaluatio
     settlement = settled(graph, plan_record, lambda j: j.key in record)
     assert settlement.remade == {("memory_warm", 0), ("blank_memory_warm", 0)} and settlement.done == set()
     warm = Job("train", "memory_warm", "ret_c,seed=0", source="converge/seed=0")
-    assert settlement.to_run(("memory_warm", 0), [warm], lambda j: j.key in record, run_again=lambda j: None) == [warm]
+    assert settlement.to_run(("memory_warm", 0), [warm], lambda j: j.key in record, run_again=lambda j, epochs: None) == [warm]
+
+
+def test_a_baseline_made_again_for_early_rungs_trains_only_as_far_as_they_read():
+    # a new machine: the budget's rungs 2 and 4 are still to run, everything else is on record
+    sweeps = {"converge": {}, "main": {"of": "converge"}, "budget": {"of": "converge"}}
+    names = {"converge": ["seed=0"], "main": ["head=ret_c < converge/seed=0"],
+             "budget": [f"epochs={e:03d} < converge/seed=0@{e}" for e in (1, 2, 4)]}  # fmt: skip
+    plan, graph = jobs_of(names), units(sweeps, [0], lambda sweep: set())
+    everything = {j.key for sweep in names for j in plan(sweep, 0)}
+    record = everything - {"budget/epochs=002", "budget/epochs=004"}
+    settlement = settled(graph, plan, lambda j: j.key in record)
+    assert settlement.again == {"converge/seed=0"} and settlement.needs == {"converge/seed=0": 4}
+    asked = []
+    settlement.to_run(("converge", 0), plan("converge", 0), lambda j: j.key in record,
+                      run_again=lambda job, epochs: asked.append((job.key, epochs)))  # fmt: skip
+    assert asked == [("converge/seed=0", 4)]
+    lines = status(sweeps, [0], plan, is_done=lambda j: False, plan_record=plan, on_record=lambda j: j.key in record)
+    again = "(on record; again, for the runs that read it: up to epoch 4 at most)"
+    assert f"converge, seed 0: 0/1 done; to run: seed=0 {again}" in lines
+    # a reader of its best checkpoint (main) needs the whole run
+    settlement = settled(graph, plan, lambda j: j.key in everything - {"budget/epochs=002", "main/head=ret_c"})
+    assert settlement.needs == {"converge/seed=0": None}

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -156,6 +158,33 @@ def test_a_training_on_record_runs_again_only_to_its_best_epoch(tmp_path):
     assert job.overrides == ["experiment=sumo_converge", "seed=0", "trainer.max_epochs=14"] and job.again and job.threads == 2
     evaluation = run_again(Job("eval", "ood", "seed=0", ["eval=ood"]), tmp_path)
     assert evaluation.overrides == ["eval=ood"] and evaluation.again
+    # its readers need only the first 4 epochs of its ladder: it stops there, partial (not the record's numbers)
+    early = run_again(Job("train", "converge", "seed=0", ["seed=0"]), tmp_path, epochs=4)
+    assert early.overrides == ["seed=0", "trainer.max_epochs=4"] and early.partial
+    late = run_again(Job("train", "converge", "seed=0", ["seed=0"]), tmp_path, epochs=20)
+    assert late.overrides == ["seed=0", "trainer.max_epochs=14"] and not late.partial
+
+
+def test_a_training_made_again_partly_is_left_unfinished_for_later_readers(tmp_path, monkeypatch):
+    from retrospect.tables import runner
+
+    def train(cmd, cwd, env, stdout, stderr):  # stands in for retrospect.train: a finished run writes metrics.json
+        run_dir = Path(cmd[-1].partition("=")[2].strip("'"))
+        (run_dir / "metrics.json").write_text("{}")
+        (run_dir / "checkpoints" / "ladder").mkdir(parents=True)
+        for e in range(2):
+            (run_dir / "checkpoints" / "ladder" / f"epoch{e:03d}.ckpt").write_bytes(b"x")
+        return subprocess.CompletedProcess(cmd, 0)
+
+    monkeypatch.setattr(runner.subprocess, "run", train)
+    job = Job("train", "converge", "seed=0", ["trainer.max_epochs=2"], again=True, partial=True)
+    run_dir = runner.run_job(job, tmp_path)
+    assert not job.finished(tmp_path) and (run_dir / runner.PARTIAL_METRICS).is_file()
+    # the rungs it has trained are planned from it; a later one is left to the run that trains that far
+    jobs = plan_sweep("budget", {"train": ["head=ret_c"], "of": "converge", "rungs": [1, 2, 4]}, [0], [], [], Runs(tmp_path))
+    assert [(j.name, j.reads_epochs) for j in jobs] == [
+        ("epochs=001,head=none,seed=0", 1), ("epochs=001,head=ret_c,seed=0", 1),
+        ("epochs=002,head=none,seed=0", 2), ("epochs=002,head=ret_c,seed=0", 2)]  # fmt: skip
 
 
 def test_a_training_budget_may_not_change_the_validation_set(tmp_path):

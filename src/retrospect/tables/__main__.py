@@ -19,7 +19,7 @@ from omegaconf import DictConfig, OmegaConf
 from retrospect.cli_errors import report_named_errors
 from retrospect.config.schema import project_root, register_configs
 from retrospect.tables.collect import collect_tables
-from retrospect.tables.plan import PlanError, Runs, plan_sweep, run_again, run_seed
+from retrospect.tables.plan import Job, PlanError, Runs, plan_sweep, run_again, run_seed
 from retrospect.tables.runner import on_record, publish, run_job
 from retrospect.tables.schedule import run_sweeps, status
 
@@ -49,9 +49,12 @@ def planner(cfg: DictConfig, sweeps: dict, out_dir: Path, results_dir: Path) -> 
 
 def run_experiments(cfg: DictConfig, sweeps: dict, out_dir: Path, results_dir: Path) -> None:
     """Every sweep of the profile, seed by seed, each once the runs it depends on have finished (tables/schedule.py)."""
+    def publish_job(job: Job, run_dir: Path) -> None:
+        if not job.partial:  # a training made again only partly has no final numbers to compare with its record
+            publish(run_dir, out_dir, results_dir, keep_record=job.again, source=job.source)
+
     run_sweeps(sweeps, **planner(cfg, sweeps, out_dir, results_dir), run_job=lambda job: run_job(job, out_dir),
-               publish=lambda job, run_dir: publish(run_dir, out_dir, results_dir, keep_record=job.again, source=job.source),
-               run_again=lambda job: run_again(job, results_dir), cores=cfg.cores)
+               publish=publish_job, run_again=lambda job, epochs: run_again(job, results_dir, epochs), cores=cfg.cores)
 
 
 @hydra.main(version_base="1.3", config_path=str(Path(project_root()) / "conf"), config_name="tables")

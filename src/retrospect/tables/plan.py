@@ -51,6 +51,8 @@ class Job:
     threads: int = 1  # torch threads (OMP_NUM_THREADS)
     source: str = ""  # the run whose checkpoint it reads (its key): the predictor it starts from, or the run it evaluates
     again: bool = False  # on record, run again only for its checkpoints: the record stays as it is
+    partial: bool = False  # run again only up to the ladder rung its readers need: its final numbers are not the record's
+    reads_epochs: int | None = None  # the epochs of its source's ladder it reads (a rung, from_epoch); None: the best
 
     @property
     def key(self) -> str:
@@ -63,15 +65,21 @@ class Job:
         return (self.run_dir(out_dir) / "metrics.json").is_file()
 
 
-def run_again(job: Job, record: Path) -> Job:
+def run_again(job: Job, record: Path, epochs: int | None = None) -> Job:
     """A job on record, run again for the checkpoints its dependants need: a training stops after the epoch of its
-    recorded best checkpoint (later epochs change nothing they read: each starts from that one or an earlier rung)."""
-    stop = []
+    recorded best checkpoint (later epochs change nothing they read: each starts from that one or an earlier rung),
+    or after ``epochs`` when its readers need only its ladder that far (``partial``: the run resumes from there when
+    a later reader needs more). Stopping is by ``trainer.max_epochs``, which a cosine schedule's length follows: the
+    re-made numbers match the record only for schedules that do not depend on it (the converged baselines'
+    ReduceLROnPlateau)."""
+    stop, partial = [], False
     if job.kind == "train":
         ckpt = json.loads((job.run_dir(record) / "metrics.json").read_text()).get("checkpoint") or ""
         if best := re.fullmatch(r"epoch(\d+)\.ckpt", Path(ckpt).name):
-            stop = [f"trainer.max_epochs={int(best[1]) + 1}"]
-    return replace(job, overrides=[*job.overrides, *stop], again=True)
+            until = int(best[1]) + 1
+            partial = epochs is not None and epochs < until
+            stop = [f"trainer.max_epochs={epochs if partial else until}"]
+    return replace(job, overrides=[*job.overrides, *stop], again=True, partial=partial)
 
 
 def _as_grids(value) -> list[list[str]]:
@@ -168,7 +176,8 @@ class Runs:
 
     def ladder_run(self, sweeps: list[str], seed: int) -> Path:
         """The ``head=none`` run with this seed whose ladder checkpoints a sweep reads: the finished one, else the one
-        still training (its directory named by the seed alone, as a sweep without swept keys names it)."""
+        still training or made again only partly (its directory named by the seed alone, as a sweep without swept
+        keys names it)."""
         try:
             return self.baseline(sweeps, seed)
         except PlanError:
@@ -179,7 +188,8 @@ class Runs:
 
     def ladder(self, run_dir: Path, epochs: int) -> Path | None:
         """The checkpoint after ``epochs`` epochs (ModelCheckpoint names epochs from 0), None if the run stopped
-        before (on record: its published curve has fewer epochs)."""
+        before (on record: its published curve has fewer epochs), or was made again only partly, as far as the rungs
+        that run need."""
         path = run_dir / "checkpoints" / "ladder" / f"epoch{epochs - 1:03d}.ckpt"
         if self.published:
             curve = run_dir / "curve.csv"
@@ -240,19 +250,22 @@ def plan_sweep(name: str, spec, seeds: list[int], common: list[str], budget: lis
                     continue
                 if "rungs" not in spec:
                     ckpt, base = runs.start_checkpoint(name, spec, of, seed)
+                    reads = int(spec["from_epoch"]) if "from_epoch" in spec else None
                     jobs.append(Job(kind, into, job_name(point, swept, seed),
-                                    [*overrides, f"system.predictor_checkpoint='{ckpt}'"], threads, runs.key(base)))  # fmt: skip
+                                    [*overrides, f"system.predictor_checkpoint='{ckpt}'"], threads, runs.key(base),
+                                    reads_epochs=reads))  # fmt: skip
                     continue
-                base = runs.baseline(of, seed)
-                for epochs in spec["rungs"]:
-                    ckpt = runs.ladder(base, int(epochs))
+                base = runs.ladder_run(of, seed)  # finished, or made again only as far as the rungs to run
+                for epochs in map(int, spec["rungs"]):
+                    ckpt = runs.ladder(base, epochs)
                     if ckpt is None:
                         continue  # the baseline converged before this rung (said in the table's caption)
-                    rung = f"epochs={int(epochs):03d}"
-                    jobs.append(Job("eval", into, f"{rung},head=none,seed={seed}",
-                                    [f"ckpt_path='{ckpt}'", f"seed={seed}", *common], source=runs.key(base)))  # fmt: skip
+                    rung = f"epochs={epochs:03d}"
+                    jobs.append(Job("eval", into, f"{rung},head=none,seed={seed}", [f"ckpt_path='{ckpt}'", f"seed={seed}",
+                                    *common], source=runs.key(base), reads_epochs=epochs))  # fmt: skip
                     jobs.append(Job(kind, into, job_name(point, swept, seed, rung),
-                                    [*overrides, f"system.predictor_checkpoint='{ckpt}'"], threads, runs.key(base)))  # fmt: skip
+                                    [*overrides, f"system.predictor_checkpoint='{ckpt}'"], threads, runs.key(base),
+                                    reads_epochs=epochs))  # fmt: skip
     # one baseline evaluation per rung even when several heads share it
     unique = list({j.key: j for j in jobs}.values())
     if "rungs" in spec:  # rung by rung, every head of a rung before the next (the order is the scheduler's priority)

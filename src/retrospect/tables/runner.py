@@ -30,6 +30,9 @@ log = logging.getLogger("retrospect.tables")
 PUBLISHED = {"metrics.json": "metrics.json", "per_scenario.npz": "per_scenario.npz",
              ".hydra/config.yaml": "config.yaml", ".hydra/overrides.yaml": "overrides.yaml"}  # fmt: skip
 
+#: Where a training made again only partly (``Job.partial``) keeps its metrics: metrics.json marks a finished run.
+PARTIAL_METRICS = "metrics.partial.json"
+
 
 def command(job: Job, out_dir: Path) -> list[str]:
     run_dir = job.run_dir(out_dir)
@@ -52,6 +55,9 @@ def run_job(job: Job, out_dir: Path) -> Path:
     if done.returncode != 0:
         raise RuntimeError(f"{job.kind} {job.into}/{job.name} failed (exit {done.returncode}); see "
                            f"{run_dir.parent / (job.name + '.log')}")  # fmt: skip
+    if job.partial:  # stopped before its best epoch: not finished, so that a reader of later epochs resumes it
+        (run_dir / "metrics.json").replace(run_dir / PARTIAL_METRICS)
+        log.info("%s/%s made again as far as its readers need; its metrics are in %s", job.into, job.name, PARTIAL_METRICS)
     return run_dir
 
 

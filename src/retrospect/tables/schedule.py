@@ -9,9 +9,9 @@ finish, then the failures are raised together.
 
 A machine keeps its run directories only for a while; the published record (``results_dir``, tracked) stays. So a
 job on record is not run again, unless a job that still has to run reads its checkpoints: then it runs again
-(``plan.run_again``: a training up to its best epoch), keeping its record (the same seed, code and threads give the
-same numbers; ``publish`` says if they differ). A job on record whose source run is made anew is stale: it is made
-anew too and replaces its record (``settled``).
+(``plan.run_again``: a training up to its best epoch, or only up to the ladder rungs its readers need), keeping its
+record (the same seed, code and threads give the same numbers; ``publish`` says if they differ). A job on record
+whose source run is made anew is stale: it is made anew too and replaces its record (``settled``).
 """
 
 from __future__ import annotations
@@ -66,7 +66,7 @@ def nothing_on_record(name: str, seed: int) -> list[Job]:
     return []
 
 
-def mark_again(job: Job) -> Job:
+def mark_again(job: Job, epochs: int | None = None) -> Job:
     return replace(job, again=True)
 
 
@@ -87,14 +87,22 @@ class Settled:
     remade: set[Unit] = field(default_factory=set)  # its sources are not on record: every job is made anew
     fresh: set[str] = field(default_factory=set)  # jobs made anew: not on record, or their source is made anew
     again: set[str] = field(default_factory=set)  # jobs on record made again: a job made anew reads their checkpoints
+    needs: dict[str, int | None] = field(default_factory=dict)  # of those: the ladder epochs read (None: the best)
+
+    def need(self, key: str, epochs: int | None) -> None:
+        """``key`` is made again for a reader of its ladder up to ``epochs`` (None: of its best checkpoint)."""
+        self.again.add(key)
+        before = self.needs.get(key, epochs)
+        self.needs[key] = None if before is None or epochs is None else max(before, epochs)
 
     def anew(self, unit: Unit, job: Job, on_record: Callable[[Job], bool]) -> bool:
         return unit in self.remade or job.key in self.fresh or not on_record(job)
 
     def to_run(self, unit: Unit, planned: list[Job], on_record: Callable[[Job], bool],
-               run_again: Callable[[Job], Job]) -> list[Job]:  # fmt: skip
-        """The unit's jobs to run: those made anew as they are, those on record that are needed again by ``run_again``."""
-        return [j if self.anew(unit, j, on_record) else run_again(j) for j in planned
+               run_again: Callable[[Job, int | None], Job]) -> list[Job]:  # fmt: skip
+        """The unit's jobs to run: those made anew as they are, those on record that are needed again by ``run_again``
+        (with the ladder epochs their readers need)."""
+        return [j if self.anew(unit, j, on_record) else run_again(j, self.needs.get(j.key)) for j in planned
                 if self.anew(unit, j, on_record) or j.key in self.again]  # fmt: skip
 
 
@@ -104,7 +112,8 @@ def settled(graph: dict[Unit, list[Unit]], plan_record: Callable[[str, int], lis
 
     A job is made anew when it is not on record, or when the run it reads is made anew (its record is stale); a unit
     planned from runs that are not on record makes all its jobs anew. A job on record is made again when a job made
-    anew (or again) reads its checkpoints. An evaluation of other sweeps' runs also runs when one of them makes new
+    anew (or again) reads its checkpoints: a training only as far as its readers need (the rungs of its ladder they
+    read, or its best checkpoint). An evaluation of other sweeps' runs also runs when one of them makes new
     runs (it evaluates those too). Every other unit has nothing to run.
     """
     s, planned = Settled(), {}
@@ -121,10 +130,13 @@ def settled(graph: dict[Unit, list[Unit]], plan_record: Callable[[str, int], lis
         planned[unit] = jobs
         s.fresh |= {j.key for j in jobs if not on_record(j) or j.source in s.fresh}
     for unit in reversed(list(graph)):  # dependants come later
-        if unit in s.remade:  # reads runs of its sources that the record cannot name: any of them
-            s.again |= {j.key for d in graph[unit] for j in planned.get(d, [])}
+        if unit in s.remade:  # reads runs of its sources that the record cannot name: any of them, all of each
+            for job in (j for d in graph[unit] for j in planned.get(d, [])):
+                s.need(job.key, None)
         else:
-            s.again |= {j.source for j in planned[unit] if j.source and j.key in s.fresh | s.again}
+            for job in planned[unit]:
+                if job.source and job.key in s.fresh | s.again:
+                    s.need(job.source, job.reads_epochs)
     s.again -= s.fresh
 
     def evaluates_new_runs(unit: Unit) -> bool:
@@ -144,7 +156,8 @@ def status(sweeps: dict[str, dict], seeds: list[int], plan: Callable[[str, int],
 
     def why(job: Job) -> str:
         if job.again:
-            return " (on record; again, for the runs that read it)"
+            far = settlement.needs.get(job.key)
+            return " (on record; again, for the runs that read it" + (f": up to epoch {far} at most)" if far else ")")
         return " (on record, stale: its source is made anew)" if on_record(job) else ""
 
     graph, lines = units(sweeps, seeds, seeds_on_disk), []
@@ -215,7 +228,7 @@ def run_sweeps(sweeps: dict[str, dict], seeds: list[int], plan: Callable[[str, i
                seeds_on_disk: Callable[[str], set[int]] = lambda sweep: set(),
                plan_record: Callable[[str, int], list[Job]] = nothing_on_record,
                on_record: Callable[[Job], bool] = lambda job: False,
-               run_again: Callable[[Job], Job] = mark_again) -> None:  # fmt: skip
+               run_again: Callable[[Job, int | None], Job] = mark_again) -> None:  # fmt: skip
     """Plan each unit once its dependencies are done, run its jobs on the shared cores, publish each finished run;
     units on record are skipped (``settled``). Jobs go by seed, then by the profile's order: a seed's chain
     (baseline, heads, their evaluations) finishes before the next seed's baseline takes the cores, so a session that
