@@ -217,12 +217,41 @@ def test_frozen_predictions_are_cached_per_sample_and_checked(tmp_path):
     # a reordered batch is served in its own order
     order = torch.arange(batch.num_scenarios - 1, -1, -1)
     flipped = type(batch)(**{**batch.__dict__, "target_future": batch.target_future[order],
+                             "agent_history": batch.agent_history[order],
                              "source_ids": tuple(reversed(batch.source_ids))})  # fmt: skip
     s, r = batch.num_scenarios, batch.num_steps
     torch.testing.assert_close(cache.predict(flipped, lambda: run(flipped)).loc.view(s, r, -1)[0], first.loc.view(s, r, -1)[-1])
     changed = type(batch)(**{**batch.__dict__, "target_future": batch.target_future + 1.0})
     with pytest.raises(StalePredictionCacheError, match="changed since its prediction was cached"):
         cache.predict(changed, lambda: run(changed))
+    # validation's cache computes a sample anew whose agents changed (another agent dropout), and keeps that
+    moved = type(batch)(**{**batch.__dict__, "agent_history": batch.agent_history * 0.5})
+    lenient = PredictionCache(strict=False)
+    lenient.predict(batch, lambda: run(batch))
+    calls.clear()
+    anew = lenient.predict(moved, lambda: run(moved))
+    assert len(calls) == 1 and not torch.equal(anew.loc, first.loc)
+    torch.testing.assert_close(lenient.predict(moved, lambda: run(moved)).loc, anew.loc, rtol=0, atol=0)
+    assert len(calls) == 1
+
+
+def test_a_frozen_predictors_validation_outputs_are_cached_and_bitwise_those_computed_anew(tmp_path):
+    L.seed_everything(0)
+    dm = datamodule(tmp_path)
+    baseline = system("none")
+    trainer(tmp_path / "stage1", enable_checkpointing=True,
+            callbacks=[ModelCheckpoint(dirpath=tmp_path / "ckpt", save_last=True)]).fit(baseline, datamodule=dm)  # fmt: skip
+    ckpt = tmp_path / "ckpt" / "last.ckpt"
+    stage2 = system("ret_c", **{"system.freeze_predictor": "true", "system.predictor_checkpoint": f"'{ckpt}'"})
+    fit = trainer(tmp_path / "stage2", max_epochs=2, num_sanity_val_steps=1)
+    fit.fit(stage2, datamodule=dm)
+    assert len(stage2.validation_cache) == 2 * 16  # the two validation batches of 16, once, sanity check included
+    served = fit.validate(stage2, datamodule=dm, verbose=False)[0]
+    stage2.validation_cache.entries.clear()
+    computed = fit.validate(stage2, datamodule=dm, verbose=False)[0]
+    assert served == computed and served["val/minADE"] > 0
+    fit.test(stage2, datamodule=dm, verbose=False)  # a test pass (eval.py) computes afresh and keeps nothing
+    assert len(stage2.validation_cache) == 2 * 16
 
 
 def test_validation_logs_a_prediction_figure_with_the_buffer(tmp_path):

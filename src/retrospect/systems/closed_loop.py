@@ -90,6 +90,7 @@ class ClosedLoopSystem(L.LightningModule):
                                  "checkpoints/last.ckpt (train one with experiment=sumo_main head=none)")  # fmt: skip
             self.predictor.requires_grad_(False).eval()
         self.prediction_cache = PredictionCache()  # training samples' outputs of a frozen predictor (not saved)
+        self.validation_cache = PredictionCache(strict=False)  # the same for validation (not for test: eval.py)
         self.store_prediction = buffer.get("store", "most_likely")
         self.detach_buffer = bool(buffer.get("detach", True))
         if self.store_prediction not in ("most_likely", "best"):
@@ -183,10 +184,8 @@ class ClosedLoopSystem(L.LightningModule):
         inputs = StepInputs.from_batch(batch) if inputs is None else inputs
         if self.freeze_predictor:
             with torch.no_grad():
-                if self.training:  # training samples only: evaluation may perturb the inputs (agent dropout)
-                    pred = self.prediction_cache.predict(batch, lambda: self.predictor(inputs))
-                else:
-                    pred = self.predictor(inputs)
+                cache = self.frozen_output_cache()
+                pred = self.predictor(inputs) if cache is None else cache.predict(batch, lambda: self.predictor(inputs))
         else:
             pred = self.predictor(inputs)
         k, f = pred.loc.shape[1:3]
@@ -216,6 +215,14 @@ class ClosedLoopSystem(L.LightningModule):
             buffer.push(stored.detach() if self.detach_buffer else stored,
                         batch.target_future[:, step], batch.target_future_valid[:, step])  # fmt: skip
         return pred, torch.stack(outs, 1), views
+
+    def frozen_output_cache(self) -> Optional[PredictionCache]:
+        """Where a frozen predictor's outputs are kept: training samples, and validation samples within a trainer's
+        fit or validate (the same batches every epoch); none for testing (one pass) or outside a trainer."""
+        if self.training:
+            return self.prediction_cache
+        trainer = self._trainer
+        return self.validation_cache if trainer is not None and (trainer.validating or trainer.sanity_checking) else None
 
     def forward(self, batch: RolloutBatch) -> torch.Tensor:
         return self.rollout(batch)[1]
