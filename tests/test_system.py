@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import lightning as L
 import pytest
 import torch
@@ -36,6 +38,15 @@ def trainer(tmp_path, **kw) -> L.Trainer:
                 default_root_dir=str(tmp_path))  # fmt: skip
     args.update(kw)
     return L.Trainer(**args)
+
+
+def trained_baseline(tmp_path, **trainer_kw) -> tuple[RolloutDataModule, Path]:
+    """A head=none GRU baseline trained briefly (seed 0): its datamodule and last checkpoint, for two-stage tests."""
+    L.seed_everything(0)
+    dm = datamodule(tmp_path)
+    keep = ModelCheckpoint(dirpath=tmp_path / "ckpt", save_last=True)
+    trainer(tmp_path / "stage1", enable_checkpointing=True, callbacks=[keep], **trainer_kw).fit(system("none"), datamodule=dm)
+    return dm, tmp_path / "ckpt" / "last.ckpt"
 
 
 @pytest.mark.parametrize("head", ["none", "ret_s", "ret_c"])
@@ -142,12 +153,8 @@ def test_datamodule_rebuilds_a_corrupt_cache(tmp_path):
 
 
 def test_two_stage_head_trains_on_a_frozen_baseline_predictor(tmp_path):
-    L.seed_everything(0)
-    dm = datamodule(tmp_path)
-    baseline = system("none")
-    trainer(tmp_path / "stage1", enable_checkpointing=True,
-            callbacks=[ModelCheckpoint(dirpath=tmp_path / "ckpt", save_last=True)]).fit(baseline, datamodule=dm)  # fmt: skip
-    ckpt = tmp_path / "ckpt" / "last.ckpt"
+    dm, ckpt = trained_baseline(tmp_path)
+    baseline = ClosedLoopSystem.load_from_checkpoint(str(ckpt), map_location="cpu")
     stage2 = system("ret_c", **{"system.freeze_predictor": "true", "system.predictor_checkpoint": f"'{ckpt}'"})
     head_before = {k: v.clone() for k, v in stage2.head.state_dict().items()}
     trainer(tmp_path / "stage2").fit(stage2, datamodule=dm)
@@ -161,12 +168,9 @@ def test_two_stage_head_trains_on_a_frozen_baseline_predictor(tmp_path):
 
 
 def test_a_warm_start_trains_the_predictor_on_and_counts_its_epochs_on(tmp_path):
-    L.seed_everything(0)
-    dm = datamodule(tmp_path)
-    baseline = system("none")
-    trainer(tmp_path / "stage1", max_epochs=2, enable_checkpointing=True,
-            callbacks=[ModelCheckpoint(dirpath=tmp_path / "ckpt", save_last=True)]).fit(baseline, datamodule=dm)  # fmt: skip
-    warm = system("ret_c", **{"system.predictor_checkpoint": f"'{tmp_path / 'ckpt' / 'last.ckpt'}'"})
+    dm, ckpt = trained_baseline(tmp_path, max_epochs=2)
+    baseline = ClosedLoopSystem.load_from_checkpoint(str(ckpt), map_location="cpu")
+    warm = system("ret_c", **{"system.predictor_checkpoint": f"'{ckpt}'"})
     trainer(tmp_path / "warm", enable_checkpointing=True,
             callbacks=[ModelCheckpoint(dirpath=tmp_path / "warm_ckpt", save_last=True)]).fit(warm, datamodule=dm)  # fmt: skip
     assert any(not torch.equal(v, baseline.predictor.state_dict()[k]) for k, v in warm.predictor.state_dict().items())
@@ -180,12 +184,8 @@ def test_predictor_checkpoint_errors_name_the_problem(tmp_path):
     missing = system("ret_c", **{"system.freeze_predictor": "true", "system.predictor_checkpoint": "/nope.ckpt"})
     with pytest.raises(PredictorCheckpointError, match="does not exist; train the baseline first"):
         missing.load_predictor_checkpoint()
-    L.seed_everything(0)
-    dm = datamodule(tmp_path)
-    baseline = system("none")
-    trainer(tmp_path, enable_checkpointing=True, max_steps=1,
-            callbacks=[ModelCheckpoint(dirpath=tmp_path / "ckpt", save_last=True)]).fit(baseline, datamodule=dm)  # fmt: skip
-    other = system("ret_c", K=2, **{"system.predictor_checkpoint": f"'{tmp_path / 'ckpt' / 'last.ckpt'}'"})
+    _, ckpt = trained_baseline(tmp_path, max_steps=1)
+    other = system("ret_c", K=2, **{"system.predictor_checkpoint": f"'{ckpt}'"})
     with pytest.raises(PredictorCheckpointError, match=r"different predictor: model keys \['num_modes'\]"):
         other.load_predictor_checkpoint()
     with pytest.raises(ValueError, match="freeze_predictor=true with head=none"):
@@ -236,12 +236,7 @@ def test_frozen_predictions_are_cached_per_sample_and_checked(tmp_path):
 
 
 def test_a_frozen_predictors_validation_outputs_are_cached_and_bitwise_those_computed_anew(tmp_path):
-    L.seed_everything(0)
-    dm = datamodule(tmp_path)
-    baseline = system("none")
-    trainer(tmp_path / "stage1", enable_checkpointing=True,
-            callbacks=[ModelCheckpoint(dirpath=tmp_path / "ckpt", save_last=True)]).fit(baseline, datamodule=dm)  # fmt: skip
-    ckpt = tmp_path / "ckpt" / "last.ckpt"
+    dm, ckpt = trained_baseline(tmp_path)
     stage2 = system("ret_c", **{"system.freeze_predictor": "true", "system.predictor_checkpoint": f"'{ckpt}'"})
     fit = trainer(tmp_path / "stage2", max_epochs=2, num_sanity_val_steps=1)
     fit.fit(stage2, datamodule=dm)
