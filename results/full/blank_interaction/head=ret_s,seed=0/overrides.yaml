@@ -1,0 +1,4 @@
+- data=interaction
+- ckpt_path='/work/persist/tables/full/interaction/head=ret_s,seed=0/checkpoints/epoch017.ckpt'
+- eval.blank_buffer=true
+- seed=0

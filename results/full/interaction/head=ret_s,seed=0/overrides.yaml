@@ -1,0 +1,6 @@
+- experiment=interaction_retro
+- head=ret_s
+- seed=0
+- system.predictor_checkpoint='/work/persist/tables/full/converge_interaction/seed=0/checkpoints/epoch016.ckpt'
+- resume=true
+- trainer.enable_progress_bar=false
