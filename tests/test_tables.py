@@ -357,3 +357,20 @@ def test_a_head_has_one_colour_in_both_panels_of_the_budget_figure(tmp_path, mon
     figures.plot_budget(recs, [], tmp_path / "budget.png", "budget")
     left, right = ({line.get_label(): line.get_color() for line in ax.get_lines()} for ax in captured)
     assert set(right) == {"Ret-S", "Ret-C"} and all(right[h] == left[h] for h in right)
+
+
+def test_the_per_step_figure_draws_each_model_over_its_baseline_beside_the_absolute_errors(tmp_path, monkeypatch):
+    from retrospect.tables import figures
+
+    captured = []
+    monkeypatch.setattr(figures, "_save", lambda fig, axes, path, title: captured.append(axes))
+    recs = [{"head": h, "B": 6, "model": "LAformer", "minADE": v}
+            for h, v in (("none", [2.0, 2.0]), ("ret_s", [2.0, 1.5]), ("ret_c", [1.8, 1.0]))]  # fmt: skip
+    baselines = lambda runs: [r for r in recs if r["head"] == "none"]  # noqa: E731
+    figures.plot_steps(recs, [], tmp_path / "steps.png", "steps", baselines)
+    (left, right), = captured
+    ratios = {line.get_label(): list(line.get_ydata()) for line in right.get_lines()}
+    assert ratios == {"Ret-S": [1.0, 0.75], "Ret-C": [0.9, 0.5], "its baseline": [1.0, 1.0]}
+    assert len(left.get_lines()) == 3
+    figures.plot_steps(recs, [], tmp_path / "steps.png", "steps")  # no baselines to divide by: one panel
+    assert len(captured[-1]) == 1

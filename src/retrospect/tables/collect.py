@@ -259,7 +259,8 @@ def collect_tables(results_dir: Path, sweeps: dict | None = None, caption: str =
                             and not any(r is x for x in refs)]  # a physics baseline is a reference row already
             reference = [r for src in _list(spec.get("reference")) for r in records.get(src, [])] or None
             parts.append(main_table(title, refs + shown, refs + shown + borrowed, reference))
-            figures.plot_steps(shown, refs, fig_dir / f"{d}_per_step.png", title)
+            pool = refs + shown + borrowed
+            figures.plot_steps(shown, refs, fig_dir / f"{d}_per_step.png", title, lambda runs: baseline_of(runs, pool))  # noqa: B023
     path = results_dir / "tables.md"
     path.write_text("\n".join(parts))
     return path

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import textwrap
 from collections import defaultdict
+from collections.abc import Callable
 from pathlib import Path
 
 import pandas as pd
@@ -67,21 +68,38 @@ def physics_style(r: dict, i: int) -> dict:
     return {"ls": ("--", ":", "-.")[i % 3], "color": "0.5", "label": physics_label(r)}
 
 
-def plot_steps(recs: list[dict], physics: list[dict], path: Path, title: str) -> None:
-    """minADE per rollout step of each model (mean over seeds), physics references in grey."""
-    fig, (ax,) = _figure()
+def plot_steps(recs: list[dict], physics: list[dict], path: Path, title: str,
+               baseline_of: Callable[[list[dict]], list[dict]] | None = None) -> None:  # fmt: skip
+    """Left: minADE per rollout step of each model (mean over seeds), physics references in grey. Right, where
+    ``baseline_of`` finds a model's baseline runs: its minADE per step over theirs (the tables' last column), which
+    the left panel's scale hides once the models are far below the physics references."""
     by: dict[tuple, list[dict]] = defaultdict(list)
     for r in recs:
         by[(r["head"], r["B"], r.get("model"), r.get("memory", 0))].append(r)
-    for (head, _b, model, memory), runs in sorted(by.items(), key=lambda kv: (head_rank(kv[0][0]), kv[0][3])):
+    groups = sorted(by.items(), key=lambda kv: (head_rank(kv[0][0]), kv[0][3]))
+    ratios = {}
+    for key, runs in groups:
+        base = baseline_of(runs) if baseline_of else []
+        if base and not any(r is b for r in runs for b in base):
+            ratios[key] = [a / b for a, b in zip(_mean(runs), _mean(base))]
+    fig, axes = _figure(2 if ratios else 1)
+    ax = axes[0]
+    for (head, _b, model, memory), runs in groups:
         steps = _mean(runs)
         name = label(head) + (f" + memory (M={memory})" if memory else "")
         ax.plot(range(1, len(steps) + 1), steps, marker="o", label=f"{name} ({model}, n={len(runs)})")
+        if (head, _b, model, memory) in ratios:
+            ratio = ratios[(head, _b, model, memory)]
+            axes[1].plot(range(1, len(ratio) + 1), ratio, marker="o", color=ax.lines[-1].get_color(), label=name)
     for i, r in enumerate(physics):
         ax.plot(range(1, len(r["minADE"]) + 1), r["minADE"], **physics_style(r, i))
     ax.set_xlabel("rollout step")
     ax.set_ylabel("minADE (m)")
-    _save(fig, [ax], path, title)
+    if ratios:
+        axes[1].axhline(1.0, color="k", ls=":", label="its baseline")
+        axes[1].set_xlabel("rollout step")
+        axes[1].set_ylabel("minADE / its baseline's")
+    _save(fig, axes, path, title)
 
 
 def read_curve(rec: dict) -> pd.DataFrame | None:
