@@ -7,6 +7,7 @@ import gzip
 import itertools
 import json
 import os
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -307,6 +308,13 @@ def test_split_fraction_per_location_and_fingerprint(tmp_path: Path):
     assert sorted(n.split("/")[0] for n in val) == ["LOC_A", "LOC_B"]  # one recording of each location
     assert not set(val) & set(src.split_recordings("train"))
     fp = json.dumps(src.fingerprint())
+    # a copy of the data elsewhere, with new modification times, keys the same cache
+    copied = tmp_path.parent / f"{tmp_path.name}_copy"
+    shutil.copytree(tmp_path, copied)
+    for f in copied.rglob("*.csv.gz"):
+        os.utime(f, (0, 0))
+    copy = {**kw, "root": str(copied), "map_dir": str(copied / "maps")}
+    assert json.dumps(InteractionSource(**copy, val_fraction=0.25).fingerprint()) == fp
     _write(tmp_path / "LOC_A", _tracks(n_frames=90), "vehicle_tracks_000.csv.gz")
     assert json.dumps(InteractionSource(**kw, val_fraction=0.25).fingerprint()) != fp
     only = InteractionSource(**kw, files=["LOC_B/vehicle_tracks_00[12]*"], val_fraction=0.0)

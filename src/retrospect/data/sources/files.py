@@ -39,6 +39,17 @@ def file_signature(path: Path) -> dict:
     return {"path": str(path), "size": st.st_size, "mtime_ns": st.st_mtime_ns}
 
 
+def content_signature(path: Path) -> dict:
+    """What identifies a file's content for a cache key by reading it: name, size, SHA-256. For data sets of a few
+    GB at most (hashing runs at ~1 GB/s): unlike modification times it survives a copy of the data, which would
+    otherwise rebuild the cache."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        while chunk := f.read(1 << 20):
+            h.update(chunk)
+    return {"name": path.name, "size": path.stat().st_size, "sha256": h.hexdigest()}
+
+
 def files_digest(files: Iterable[Path]) -> str:
     """One hash of the names, sizes and modification times of many files (splits of ~10^5 files)."""
     h = hashlib.sha256()

@@ -11,7 +11,7 @@ from omegaconf import MISSING
 from retrospect.data.rollout import DiscardCounter, RolloutSpec
 from retrospect.data.scenario import Recording
 from retrospect.data.sources.base import RecordingSource, SourceConfig, targets_by_type
-from retrospect.data.sources.files import existing_folder, file_signature
+from retrospect.data.sources.files import content_signature, existing_folder
 from retrospect.data.sources.interaction.maps import LocationMaps
 from retrospect.data.sources.interaction.recordings import RecordingFile, assign_splits, discover_recordings
 from retrospect.data.sources.interaction.tracks import TrackReader
@@ -102,14 +102,13 @@ class InteractionSource(RecordingSource):
 
     # ---------------------------------------------------------------------------------------- cache key
     def fingerprint(self) -> dict:
+        # by content, not modification time: the release is ~1 GB, and a copy of it (a new machine) keeps its cache
         def stat(p: Path | None) -> dict | None:
-            return None if p is None else file_signature(p)
+            return None if p is None else content_signature(p)
 
         maps = sorted({r.location for r in self._recordings})
         return {
             "source": "interaction",
-            "root": str(self.root),
-            "map_dir": str(self.map_dir),
             "splits": {split: [r.name for r in recs] for split, recs in self._split_files.items()},
             "files": [[stat(r.vehicles), stat(r.pedestrians)] for r in self._recordings],
             "maps": [stat(self.maps.path(m)) if self.maps.path(m).is_file() else None for m in maps],
