@@ -5,7 +5,11 @@
 9c06c71 gave it. A checkpoint's evaluation instantiates that node as it is; the same key means it reads the very
 cache the training wrote (the existing caches under .cache/retrospect stay valid). For file sources the key is taken
 over the fingerprint with the data root replaced by its placeholder and file modification times zeroed (they differ
-between checkouts of the shared data); SUMO's is the exact key, with the SUMO version fixed.
+between checkouts of the shared data); SUMO's is the exact key, with the SUMO version fixed. INTERACTION's
+fingerprint reads its files' contents since session 11 (no root, no modification times): its three keys were
+recorded anew then, from the same stored configs, and equal the key of today's ``data=interaction_cpu`` on the
+shared data (its cache ``interaction-757046bbfe249097``), so a stored config still reads the cache a new training
+writes.
 """
 
 from __future__ import annotations
@@ -122,3 +126,15 @@ def test_data_module_names_an_unknown_or_missing_option(tmp_path):
     data.pop("history")
     with pytest.raises(ConfigValueError, match=r"data\.history is required"):
         RolloutDataModule(**data)
+
+
+def test_a_stored_interaction_config_reads_the_cache_of_todays_config(tmp_path):
+    if not (SHARED_DATA / "interaction").exists():
+        pytest.skip(f"shared data {SHARED_DATA / 'interaction'} is absent")
+    pytest.importorskip("lanelet2", reason="lanelet2 (extra retrospect[interaction]) is not installed")
+    from test_config import compose_train
+
+    cfg = compose_train(["data=interaction_cpu", f"paths.shared_data={SHARED_DATA}", f"paths.cache_dir={tmp_path}"])
+    today = instantiate(cfg.data, _recursive_=False)
+    before = instantiate(OmegaConf.create(stored("interaction_cpu", tmp_path, shared=str(SHARED_DATA))), _recursive_=False)
+    assert today.cache_key() == before.cache_key() == BEFORE["interaction_cpu"]["key"]
