@@ -1,0 +1,3 @@
+- data=sumo
+- ckpt_path='/work/persist/tables/full/converge/seed=0/checkpoints/ladder/epoch003.ckpt'
+- seed=0
