@@ -4,6 +4,7 @@
 #   train: [overrides] | eval: [overrides]   the grid (comma values are swept); a list of lists is several grids
 #   of: <sweep>      train: the frozen predictor is that sweep's head=none run of the same seed (two stages);
 #                    eval: evaluate every finished run of that sweep (a list: of those sweeps)
+#   heads_only: true eval: only the runs with a retrospection head (hiding a baseline's buffer changes nothing)
 #   rungs: [epochs]  with of: the predictor after each of these epochs (the baseline's checkpoints/ladder/)
 #   from_epoch: N    with of: every job starts from the predictor after N epochs (frozen or warm start: the experiment says)
 #   seeds: all       every seed of the profile (default: its first seed only)
@@ -53,6 +54,13 @@ sweeps:
     baseline_from: [converge, main]
     table: budget
     title: "The retrospection gain against the base predictor's training budget (SUMO, seed 0)"
+  blank_budget:
+    eval: ["eval.blank_buffer=true"]
+    of: budget
+    heads_only: true
+    table: budget  # with the buffer-hidden runs: each head with and without its buffer, rung by rung
+    baseline_from: [budget, converge, main, blank]  # the rungs' baselines and heads; the converged rung from main/blank
+    title: "Diagnostic: the budget heads with the error buffer hidden (what is left is refinement of the frozen predictor)"
   buffer:
     train: ["experiment=sumo_retro", "head=ret_c", "B=1,2,4"]
     of: converge

@@ -311,6 +311,31 @@ def test_every_table_kind_with_seeds_intervals_and_physics_rows(tmp_path):
     assert all((tmp_path / "figures" / f).stat().st_size > 5000 for f in figures)
 
 
+def test_the_budget_heads_with_their_buffer_hidden_measure_what_needs_the_buffer(tmp_path):
+    rung = scenario_errors(3.0, 7)
+    base = write_run(tmp_path, "budget", "epochs=001,head=none,seed=0", "none", [3.0, 3.0, 3.0], predictor_epochs=1,
+                     per_scenario=rung, checkpoint=str(tmp_path / "ladder.ckpt"))  # fmt: skip
+    head = write_run(tmp_path, "budget", "epochs=001,head=ret_c,seed=0", "ret_c", [2.0, 2.0, 1.5], predictor_epochs=1,
+                     per_scenario=rung * 0.5, checkpoint=str(tmp_path / "head.ckpt"))  # fmt: skip
+    for run in (base, head):
+        Path(json.loads((run / "metrics.json").read_text())["checkpoint"]).write_bytes(b"x")
+    # only the heads are evaluated with their buffer hidden: a baseline reads no buffer
+    spec = {"eval": ["eval.blank_buffer=true"], "of": "budget", "heads_only": True}
+    jobs = plan_sweep("blank_budget", spec, [0], [], [], Runs(tmp_path))
+    assert [(j.name, j.source) for j in jobs] == [("epochs=001,head=ret_c,seed=0", "budget/epochs=001,head=ret_c,seed=0")]
+    assert jobs[0].overrides[:2] == [f"ckpt_path='{tmp_path / 'head.ckpt'}'", "eval.blank_buffer=true"]
+    assert len(plan_sweep("blank_budget", {**spec, "heads_only": False}, [0], [], [], Runs(tmp_path))) == 2
+    write_run(tmp_path, "blank_budget", "epochs=001,head=ret_c,seed=0", "ret_c", [2.4, 2.4, 2.4], predictor_epochs=1,
+              per_scenario=rung * 0.8, blank_buffer=True)  # fmt: skip
+    sweeps = {"budget": SWEEPS["budget"],
+              "blank_budget": {"eval": [], "table": "budget", "baseline_from": ["budget"], "title": "Hidden"}}
+    text = collect_tables(tmp_path, sweeps).read_text()
+    row = next(line for line in text.split("### Hidden")[1].splitlines() if line.startswith("| 1 |"))
+    adds = -0.3 * rung[:, -1].mean()  # as trained (half the baseline's error) minus hidden (0.8 of it)
+    assert row.startswith(f"| 1 | 3.000 | 1.500 | 2.400 | {adds:+.3f} [") and row.endswith("| 60 % |")
+    assert (tmp_path / "figures" / "blank_budget.png").stat().st_size > 5000
+
+
 def test_collect_without_runs_says_what_to_do(tmp_path):
     with pytest.raises(FileNotFoundError, match="stage=run"):
         collect_tables(tmp_path)
@@ -354,9 +379,11 @@ def test_a_head_has_one_colour_in_both_panels_of_the_budget_figure(tmp_path, mon
     monkeypatch.setattr(figures, "_save", lambda fig, axes, path, title: captured.extend(axes))
     recs = [{"head": h, "predictor_epochs": e, "minADE": [v]} for e, (b, s, c) in {1: (2.0, 1.5, 1.2), 2: (1.5, 1.3, 1.2)}.items()
             for h, v in (("none", b), ("ret_s", s), ("ret_c", c))]  # fmt: skip
-    figures.plot_budget(recs, [], tmp_path / "budget.png", "budget")
+    hidden = [{**r, "minADE": [r["minADE"][0] + 0.1]} for r in recs if r["head"] == "ret_c"]
+    figures.plot_budget(recs, [], tmp_path / "budget.png", "budget", hidden)
     left, right = ({line.get_label(): line.get_color() for line in ax.get_lines()} for ax in captured)
-    assert set(right) == {"Ret-S", "Ret-C"} and all(right[h] == left[h] for h in right)
+    assert set(right) == {"Ret-S", "Ret-C", "Ret-C (buffer hidden)"} and all(right[h] == left[h] for h in right)
+    assert right["Ret-C (buffer hidden)"] == right["Ret-C"]  # the same head, dashed
 
 
 def test_the_per_step_figure_draws_each_model_over_its_baseline_beside_the_absolute_errors(tmp_path, monkeypatch):

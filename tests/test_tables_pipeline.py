@@ -30,7 +30,7 @@ def test_smoke_profile_writes_every_table_and_figure(tmp_path):
     text = (results / "tables.md").read_text()
     runs = sorted(results.glob("*/*/metrics.json"))
     sweeps = {p.parent.parent.name for p in runs}
-    assert sweeps == {"physics", "converge", "main", "blank", "budget", "buffer", "ood"}
+    assert sweeps == {"physics", "converge", "main", "blank", "budget", "blank_budget", "buffer", "ood"}
     for path in runs:  # every published run is in the tables with its own numbers
         rec = json.loads(path.read_text())
         assert f"{rec['minADE'][-1]:.3f}" in text, path
@@ -43,7 +43,7 @@ def test_smoke_profile_writes_every_table_and_figure(tmp_path):
         assert title in text, title
     figures = {p.name: p.stat().st_size for p in (results / "figures").glob("*.png")}
     assert set(figures) == {"converge_curve.png", "main_per_step.png", "blank_per_step.png", "budget.png",
-                            "buffer.png", "ood_per_step.png"}  # fmt: skip
+                            "blank_budget.png", "buffer.png", "ood_per_step.png"}  # fmt: skip
     assert min(figures.values()) > 5000
 
     # a rerun finds every job on record and runs nothing
@@ -57,7 +57,8 @@ def test_smoke_profile_writes_every_table_and_figure(tmp_path):
     def status() -> list[str]:
         return [ln for ln in tables(tmp_path, "stage=status").stdout.splitlines() if ", seed " in ln]
 
-    assert status() == [f"{s}, seed 0: on record" for s in ["physics", "converge", "main", "blank", "budget", "buffer", "ood"]]
+    assert status() == [f"{s}, seed 0: on record" for s in ["physics", "converge", "main", "blank", "budget", "blank_budget",
+                                                        "buffer", "ood"]]
     # one evaluation missing from the record: what it evaluates must run again, and what that was trained from
     shutil.move(results / "blank", tmp_path / "blank")
     lines = status()

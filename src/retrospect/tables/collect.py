@@ -207,6 +207,36 @@ def budget_table(title: str, recs: list[dict], refs: list[dict]) -> str:
                               "on that checkpoint, frozen (two-stage); the last row is the converged baseline.", ""])  # fmt: skip
 
 
+def hidden_budget_table(title: str, recs: list[dict], refs: list[dict], hidden: list[dict]) -> str:
+    """Rows: the predictor's training epochs; per head: final-step minADE with its buffer and with it hidden, the
+    paired difference (what the buffer adds) and the share of the head's gain over the baseline that needs the buffer."""
+    heads = sorted({r["head"] for r in hidden}, key=figures.head_rank)
+    columns = ["predictor epochs", "baseline", *(c for h in heads for c in (
+        head_label(h), "buffer hidden", "the buffer adds, 95 % CI (m)", "share of the gain"))]  # fmt: skip
+    lines = [f"### {title}", "", "| " + " | ".join(columns) + " |", "|" + "---|" * len(columns),
+             *physics_rows(refs, len(columns))]  # fmt: skip
+    runs_at = defaultdict(list)  # (predictor epochs, head, hidden) -> runs
+    for r in recs + hidden:
+        if r.get("predictor_epochs"):
+            runs_at[int(r["predictor_epochs"]), r["head"], bool(r.get("blank_buffer"))].append(r)
+    final = lambda runs: mean_std([r["minADE"][-1] for r in runs])[0] if runs else None  # noqa: E731
+    for epochs in sorted({e for e, h, blank in runs_at if blank}):
+        base = final(runs_at[epochs, "none", False])
+        cells = []
+        for h in heads:
+            kept, blank = runs_at[epochs, h, False], runs_at[epochs, h, True]
+            v, b = final(kept), final(blank)
+            share = f"{100 * (b - v) / (base - v):.0f} %" if None not in (v, b, base) and base > v else "-"
+            cells += [f"{v:.3f}" if v is not None else "-", f"{b:.3f}" if b is not None else "-",
+                      (difference_cell(kept, blank) or "-") if kept and blank else "-", share]  # fmt: skip
+        lines.append("| " + " | ".join([str(epochs), f"{base:.3f}" if base is not None else "-", *cells]) + " |")
+    return "\n".join(lines + ["", "Final-step val minADE of each head of the budget table as trained and with its error "
+                              "buffer hidden at every step (`eval.blank_buffer=true`); the buffer adds: the paired "
+                              "difference, as trained minus hidden; share of the gain: the part of the head's gain over "
+                              "the rung's baseline that is lost with the buffer hidden (the rest is refinement of the "
+                              "frozen predictor's output, no error feedback).", ""])  # fmt: skip
+
+
 def buffer_table(title: str, recs: list[dict], refs: list[dict]) -> str:
     heads = sorted({r["head"] for r in recs if r["head"] != "none"}, key=figures.head_rank)
     sizes = sorted({r["B"] for r in recs if r["head"] != "none"})
@@ -245,10 +275,12 @@ def collect_tables(results_dir: Path, sweeps: dict | None = None, caption: str =
         elif kind == "curve":
             parts.append(curve_table(title, recs, _refs(physics, recs)))
             figures.plot_curves(recs, _refs(physics, recs), fig_dir / f"{d}_curve.png", title)
-        elif kind == "budget":
-            seed0 = [r for r in borrowed if r.get("seed", 0) == min(x.get("seed", 0) for x in borrowed)]
-            parts.append(budget_table(title, recs + seed0, _refs(physics, recs)))
-            figures.plot_budget(recs + seed0, _refs(physics, recs), fig_dir / f"{d}.png", title)
+        elif kind == "budget":  # seed 0's ladder; runs with the buffer hidden (a diagnostic) beside the heads
+            seed0 = [r for r in recs + borrowed if r.get("seed", 0) == min(x.get("seed", 0) for x in recs + borrowed)]
+            shown, hidden = [r for r in seed0 if not r.get("blank_buffer")], [r for r in seed0 if r.get("blank_buffer")]
+            table = hidden_budget_table if hidden else budget_table
+            parts.append(table(title, shown, _refs(physics, recs), *([hidden] if hidden else [])))
+            figures.plot_budget(shown, _refs(physics, recs), fig_dir / f"{d}.png", title, hidden)
         elif kind == "buffer":
             full = recs + [r for r in borrowed if r["head"] != "none" and r["B"] not in {x["B"] for x in recs}]
             parts.append(buffer_table(title, full, _refs(physics, recs)))

@@ -130,18 +130,22 @@ def budget_rows(recs: list[dict]) -> dict[int, dict[str, float]]:
     return {e: {h: sum(v) / len(v) for h, v in row.items()} for e, row in sorted(rows.items())}
 
 
-def plot_budget(recs: list[dict], physics: list[dict], path: Path, title: str) -> None:
-    """Left: final-step minADE against the predictor's epochs; right: each head's gain against the baseline's minADE."""
-    rows = budget_rows(recs)
+def plot_budget(recs: list[dict], physics: list[dict], path: Path, title: str, hidden: list[dict] = ()) -> None:
+    """Left: final-step minADE against the predictor's epochs; right: each head's gain against the baseline's minADE.
+    ``hidden``: the heads' runs with the buffer hidden, dashed in the head's colour."""
+    rows, blank_rows = budget_rows(recs), budget_rows(list(hidden))
     fig, (left, right) = _figure(2)
     heads = sorted({h for row in rows.values() for h in row}, key=head_rank)
     for h in heads:
-        pts = [(e, row[h]) for e, row in rows.items() if h in row]
-        left.plot(*zip(*pts), marker="o", color=color(h), label=label(h))
-        if h != "none":
-            gain = [(row["none"], 100 * (1 - row[h] / row["none"])) for row in rows.values() if h in row and "none" in row]
+        for table, style, suffix in ((rows, "-", ""), (blank_rows, "--", " (buffer hidden)")):
+            pts = [(e, row[h]) for e, row in table.items() if h in row]
+            if not pts:
+                continue
+            left.plot(*zip(*pts), marker="o", linestyle=style, color=color(h), label=label(h) + suffix)
+            gain = [(rows[e]["none"], 100 * (1 - row[h] / rows[e]["none"])) for e, row in table.items()
+                    if h != "none" and h in row and "none" in rows.get(e, {})]  # fmt: skip
             if gain:
-                right.plot(*zip(*gain), marker="o", color=color(h), label=label(h))
+                right.plot(*zip(*gain), marker="o", linestyle=style, color=color(h), label=label(h) + suffix)
     for i, r in enumerate(physics):
         left.axhline(r["minADE"][-1], **physics_style(r, i))
     left.set_xscale("log", base=2)

@@ -5,7 +5,8 @@ A sweep is a mapping (``conf/tables.yaml`` documents the keys):
 * ``train: [overrides]`` trains every point of the grid (comma-separated values are swept, Hydra style), or
   ``eval: [overrides]`` evaluates; a list of lists is several grids;
 * ``of: <sweep> | [sweeps]``: a ``train`` sweep takes its frozen predictor from the ``head=none`` run of that sweep
-  with the same seed (two-stage recipe); an ``eval`` sweep evaluates every finished run of those sweeps;
+  with the same seed (two-stage recipe); an ``eval`` sweep evaluates every finished run of those sweeps
+  (``heads_only: true``: only those with a retrospection head, e.g. to hide their buffer);
 * ``rungs: [epochs]`` (with ``of``): the predictor is that run's checkpoint after each number of epochs (its
   ``checkpoints/ladder/``), and each rung's baseline is evaluated too;
 * ``from_epoch: N`` (with ``of``): every job starts from that run's checkpoint after N epochs (its ladder, written
@@ -32,8 +33,8 @@ from omegaconf import DictConfig, ListConfig, OmegaConf
 
 from retrospect.errors import RetrospectError
 
-SWEEP_KEYS = {"train", "eval", "of", "rungs", "from_epoch", "seeds", "threads", "into", "table", "title", "baseline_from",
-              "reference"}  # fmt: skip
+SWEEP_KEYS = {"train", "eval", "of", "heads_only", "rungs", "from_epoch", "seeds", "threads", "into", "table", "title",
+              "baseline_from", "reference"}  # fmt: skip
 
 
 class PlanError(RetrospectError, KeyError):
@@ -130,6 +131,10 @@ def sweep_seeds(spec: dict, seeds: list[int]) -> list[int]:
 
 def run_seed(run_dir: Path) -> int:
     return json.loads((run_dir / "metrics.json").read_text()).get("seed", 0)
+
+
+def run_head(run_dir: Path) -> str:
+    return json.loads((run_dir / "metrics.json").read_text())["head"]
 
 
 @dataclass(frozen=True)
@@ -232,6 +237,8 @@ def plan_sweep(name: str, spec, seeds: list[int], common: list[str], budget: lis
     if kind == "eval" and of:  # every finished run of the source sweeps with one of the seeds, same overrides
         (grid,) = grids
         for run_dir in runs.finished(of):
+            if spec.get("heads_only") and run_head(run_dir) == "none":
+                continue  # a baseline reads no buffer: its evaluation would repeat its record
             if (seed := run_seed(run_dir)) in seeds:
                 ckpt = runs.checkpoint(run_dir)
                 jobs.append(Job("eval", into, run_dir.name, [f"ckpt_path='{ckpt}'", *grid, f"seed={seed}", *common],
