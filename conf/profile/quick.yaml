@@ -1,7 +1,7 @@
 # Every table and figure of the full profile in <= 45 minutes on 2 cores, from a clean clone, set-up and data
 # generation included (measured in README.md): small slices of the data, few epochs, one seed. The numbers show the pipeline works, not the method's gain (the caption of tables.md says so).
 name: quick
-caption: "Profile `quick`: small budgets (400 training scenarios, 200 for the Argoverse-like and memory sweeps; 400 validation scenarios; few epochs; one seed); these numbers check the pipeline, they do not measure the method."
+caption: "Profile `quick`: small budgets (200 training and 200 validation scenarios; one to three epochs; one seed); these numbers check the pipeline, they do not measure the method."
 seeds: [0]
 cores: 2  # jobs of any sweeps whose sources are done share 2 cores (start-up and data loading weigh)
 # The order is the priority (after the seed): what waits on a converged baseline soonest first, long one-stage
@@ -10,25 +10,25 @@ experiments: [physics, converge, main, blank, ood, ood_nearest, ood_all, ood_lea
               converge_dense, dense, ood_dense, ood_leader_dense, physics_av, converge_av, argoverse, blank_av,
               physics_interaction, converge_interaction, interaction, blank_interaction, one_stage,
               memory, blank_memory, memory_warm, blank_memory_warm, memory_interaction, blank_memory_interaction]
-common: ["data.limit_train=400", "data.limit_val=400"]
+common: ["data.limit_train=200", "data.limit_val=200"]
 overrides:
-  converge: ["trainer.max_epochs=4"]
-  main: ["trainer.max_epochs=3"]
+  converge: ["trainer.max_epochs=3"]
+  main: ["trainer.max_epochs=2"]
   budget: ["trainer.max_epochs=2"]
   buffer: ["trainer.max_epochs=2"]
   one_stage: ["trainer.max_epochs=2"]
   physics_retro: ["trainer.max_epochs=2"]
-  converge_dense: ["trainer.max_epochs=3"]
-  dense: ["trainer.max_epochs=3"]
-  converge_av: ["trainer.max_epochs=2", "data.limit_train=200"]  # validation: the 400 of common, as every table's run
-  argoverse: ["trainer.max_epochs=2", "data.limit_train=200"]
-  converge_interaction: ["trainer.max_epochs=3"]
-  interaction: ["trainer.max_epochs=3"]
-  memory: ["trainer.max_epochs=1", "data.limit_train=200"]  # validation on the 400 of the blank-buffer evaluation
-  memory_interaction: ["trainer.max_epochs=1", "data.limit_train=200"]
-  memory_warm: ["trainer.max_epochs=1", "data.limit_train=200"]
+  converge_dense: ["trainer.max_epochs=2"]
+  dense: ["trainer.max_epochs=2"]
+  converge_av: ["trainer.max_epochs=2"]
+  argoverse: ["trainer.max_epochs=2"]
+  converge_interaction: ["trainer.max_epochs=2"]
+  interaction: ["trainer.max_epochs=2"]
+  memory: ["trainer.max_epochs=1"]
+  memory_interaction: ["trainer.max_epochs=1"]
+  memory_warm: ["trainer.max_epochs=1"]
 sweeps:
-  memory_warm: {from_epoch: 2}  # the quick converge run trains 4 epochs
+  memory_warm: {from_epoch: 2}  # the quick converge run trains 3 epochs
   # On these small slices a second thread barely speeds a baseline up (start-up and data loading weigh), and with
   # two the other chains wait for it: one thread each, so two chains train side by side.
   converge: {threads: 1}
