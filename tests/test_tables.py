@@ -11,7 +11,7 @@ import pytest
 
 from retrospect.tables.collect import collect_tables
 from retrospect.tables.plan import Job, PlanError, Runs, expand_grid, plan_sweep, run_again
-from retrospect.tables.stats import PairingError, bootstrap_interval, mean_std, paired_differences
+from retrospect.tables.stats import NonFiniteError, PairingError, bootstrap_interval, mean_std, paired_differences
 
 IDS = np.array([f"sumo/val/{i:03d}" for i in range(200)])
 
@@ -229,6 +229,14 @@ def test_bootstrap_interval_and_pairing(tmp_path):
     np.savez(b / "per_scenario.npz", source_ids=IDS[::-1], minADE=scenario_errors(1.0, 0).astype(np.float32))
     with pytest.raises(PairingError, match="different scenarios"):
         paired_differences([(a, b)])
+    # a NaN in a run's per-scenario errors is a broken evaluation: named, not dropped from the interval
+    broken = scenario_errors(1.0, 0)
+    broken[[3, 7], -1] = np.nan
+    np.savez(b / "per_scenario.npz", source_ids=IDS, minADE=broken.astype(np.float32))
+    with pytest.raises(NonFiniteError, match=r"b/per_scenario.npz: minADE of 2 of 200 scenarios is not finite"):
+        paired_differences([(a, b)])
+    with pytest.raises(NonFiniteError, match="1 of 2 paired differences"):
+        bootstrap_interval(np.array([0.1, np.inf]))
 
 
 def zero_mean_noise(shape, seed):

@@ -14,6 +14,10 @@ class PairingError(RetrospectError, ValueError):
     """Two runs compared scenario by scenario were not evaluated on the same scenarios."""
 
 
+class NonFiniteError(RetrospectError, ValueError):
+    """A run's per-scenario minADE holds NaN or inf: its evaluation is broken, no interval can be drawn from it."""
+
+
 def mean_std(values: list[float]) -> tuple[float, float, int]:
     """Mean, sample standard deviation (0 for a single seed) and the number of seeds."""
     a = np.asarray(values, dtype=float)
@@ -39,6 +43,10 @@ def paired_differences(pairs: list[tuple[Path, Path]], step: int = -1) -> np.nda
         if not np.array_equal(a[0], b[0]) or (ids is not None and not np.array_equal(ids, a[0])):
             raise PairingError(f"{model_dir} and {base_dir} were evaluated on different scenarios; "
                                "compare runs on the same data and split")  # fmt: skip
+        for run_dir, (_, errors) in ((model_dir, a), (base_dir, b)):
+            if bad := int((~np.isfinite(errors[:, step])).sum()):
+                raise NonFiniteError(f"{run_dir}/per_scenario.npz: minADE of {bad} of {len(errors)} scenarios is not "
+                                     "finite at the step compared; evaluate that run again")  # fmt: skip
         ids = a[0]
         diffs.append(a[1][:, step].astype(float) - b[1][:, step].astype(float))
     return np.mean(diffs, axis=0)
@@ -57,7 +65,8 @@ class Interval:
 
 def bootstrap_interval(diff: np.ndarray, level: float = 0.95, resamples: int = 2000, seed: int = 0) -> Interval:
     """Percentile bootstrap interval of the mean of paired per-scenario differences (scenarios resampled)."""
-    diff = diff[np.isfinite(diff)]
+    if not np.isfinite(diff).all():
+        raise NonFiniteError(f"{int((~np.isfinite(diff)).sum())} of {len(diff)} paired differences are not finite")
     rng = np.random.default_rng(seed)
     idx = rng.integers(0, len(diff), size=(resamples, len(diff)))
     means = diff[idx].mean(axis=1)
