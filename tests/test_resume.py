@@ -10,6 +10,7 @@ replay the epoch's first batches, our data loader keeps no position within an ep
 from __future__ import annotations
 
 import shutil
+import sys
 from contextlib import nullcontext
 from pathlib import Path
 
@@ -135,6 +136,23 @@ def test_interrupted_one_stage_run_resumes_bit_for_bit(model, trained, tmp_path)
         trained(tmp_path / "no_rng", *no_rng, "ckpt_path=last")
         full, drifted = last_checkpoint(tmp_path / "full"), last_checkpoint(tmp_path / "no_rng")
         assert differences(full["state_dict"], drifted["state_dict"])
+
+
+def test_a_resumed_plateau_scheduler_takes_the_step_of_its_checkpoints_epoch(trained, tmp_path, monkeypatch):
+    """ReduceLROnPlateau steps after the epoch's checkpoint is written: without PlateauStepOnResume a resumed run
+    skips that step and its learning rate falls an epoch late (the converged baselines' schedule)."""
+    monkeypatch.setattr(sys.modules[__name__], "SMALL", [o for o in SMALL if not o.startswith("scheduler")])
+    plateau = [*MODELS["gru"], "scheduler=plateau", "scheduler.threshold=0.9"]  # every epoch a plateau: lr falls
+    full_record, _ = trained(tmp_path / "full", *plateau)
+    # the first step sets the best value, each later one reduces; the last epoch's step comes after its checkpoint
+    assert last_checkpoint(tmp_path / "full")["lr_schedulers"][0]["_last_lr"] == [pytest.approx(1e-3 * 0.3 ** (EPOCHS - 2))]
+    trained(tmp_path / "resumed", *plateau, interrupt=(1, 1))
+    resumed_record, _ = trained(tmp_path / "resumed", *plateau, "ckpt_path=last")
+    assert_same_training(tmp_path / "full", tmp_path / "resumed", full_record, resumed_record)
+    without = [*plateau, "~callbacks.plateau_resume"]
+    trained(tmp_path / "late", *without, interrupt=(1, 1))
+    trained(tmp_path / "late", *without, "ckpt_path=last")
+    assert last_checkpoint(tmp_path / "late")["lr_schedulers"][0]["_last_lr"] == [pytest.approx(1e-3 * 0.3 ** (EPOCHS - 3))]
 
 
 @pytest.mark.parametrize("model", ["gru", "laformer"])

@@ -18,5 +18,7 @@ model_summary:
   max_depth: 2
 rng_state:  # generators in the checkpoint: resume draws what an uninterrupted run would
   _target_: retrospect.callbacks.rng_state.RngStateCheckpoint
+plateau_resume:  # a resumed ReduceLROnPlateau takes the step of its checkpoint's epoch, as an uninterrupted run did
+  _target_: retrospect.callbacks.plateau_resume.PlateauStepOnResume
 rollout_steps_layout:  # TensorBoard CUSTOM SCALARS: val/minADE/step1..R on one chart
   _target_: retrospect.callbacks.custom_scalars.RolloutStepsLayout
