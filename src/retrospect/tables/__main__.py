@@ -19,6 +19,7 @@ from omegaconf import DictConfig, OmegaConf
 from retrospect.cli_errors import report_named_errors
 from retrospect.config.schema import project_root, register_configs
 from retrospect.tables.collect import collect_tables
+from retrospect.tables.job_server import JobServer
 from retrospect.tables.plan import Job, PlanError, Runs, plan_sweep, run_again, run_seed
 from retrospect.tables.runner import on_record, publish, run_job
 from retrospect.tables.schedule import run_sweeps, status
@@ -53,7 +54,8 @@ def run_experiments(cfg: DictConfig, sweeps: dict, out_dir: Path, results_dir: P
         if not job.partial:  # a training made again only partly has no final numbers to compare with its record
             publish(run_dir, out_dir, results_dir, keep_record=job.again, source=job.source)
 
-    run_sweeps(sweeps, **planner(cfg, sweeps, out_dir, results_dir), run_job=lambda job: run_job(job, out_dir),
+    server = JobServer(Path(project_root()))  # the jobs start as forks of one process that has imported them
+    run_sweeps(sweeps, **planner(cfg, sweeps, out_dir, results_dir), run_job=lambda job: run_job(job, out_dir, server),
                publish=publish_job, run_again=lambda job, epochs: run_again(job, results_dir, epochs), cores=cfg.cores)
 
 

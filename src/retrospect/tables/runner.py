@@ -1,7 +1,8 @@
 """Runs the jobs of the plan (skipping finished ones, resuming interrupted ones) and publishes their small files.
 
-Each job is a subprocess (``retrospect.train resume=true`` or ``retrospect.eval``) into its own run directory under
-``out_dir`` (checkpoints, logs: not tracked). A finished run's small files are copied to ``results_dir``, which is
+Each job is a command (``retrospect.train resume=true`` or ``retrospect.eval``) into its own run directory under
+``out_dir`` (checkpoints, logs: not tracked), run as a fork of the job server (tables/job_server.py: the imports
+done once) or as its own subprocess, with the same numbers. A finished run's small files are copied to ``results_dir``, which is
 tracked, so the tables rebuild on a fresh clone: metrics.json, per_scenario.npz, the composed config and overrides,
 the validation curve (curve.csv), and which run it read (source.json: a record made from an earlier run of its
 source is stale).
@@ -21,6 +22,7 @@ from pathlib import Path
 import pandas as pd
 
 from retrospect.config.schema import project_root
+from retrospect.tables.job_server import JobServer
 from retrospect.tables.plan import Job
 from retrospect.utils.csv_log import read_csv_log
 
@@ -34,27 +36,33 @@ PUBLISHED = {"metrics.json": "metrics.json", "per_scenario.npz": "per_scenario.n
 PARTIAL_METRICS = "metrics.partial.json"
 
 
-def command(job: Job, out_dir: Path) -> list[str]:
-    run_dir = job.run_dir(out_dir)
+def command(job: Job, out_dir: Path) -> tuple[str, list[str]]:
+    """The job as ``python -m <module> <args>``."""
     module = "retrospect.train" if job.kind == "train" else "retrospect.eval"
     resume = ["resume=true", "trainer.enable_progress_bar=false"] if job.kind == "train" else []
-    return [sys.executable, "-m", module, *job.overrides, *resume, f"hydra.run.dir='{run_dir}'"]
+    return module, [*job.overrides, *resume, f"hydra.run.dir='{job.run_dir(out_dir)}'"]
 
 
-def run_job(job: Job, out_dir: Path) -> Path:
+def run_job(job: Job, out_dir: Path, server: JobServer | None = None) -> Path:
+    """Run the job unless it has finished: in a child of ``server`` (tables/job_server.py), else as a subprocess;
+    its output goes to ``<out_dir>/<into>/<name>.log``."""
     run_dir = job.run_dir(out_dir)
     if job.finished(out_dir):
         log.info("done already: %s/%s", job.into, job.name)
         return run_dir
-    cmd = command(job, out_dir)
-    log.info("%s %s/%s: %s", job.kind, job.into, job.name, " ".join(cmd))
-    env = dict(os.environ, OMP_NUM_THREADS=str(job.threads))
+    module, args = command(job, out_dir)
+    log.info("%s %s/%s: %s", job.kind, job.into, job.name, " ".join([sys.executable, "-m", module, *args]))
     run_dir.mkdir(parents=True, exist_ok=True)
-    with open(run_dir.parent / f"{job.name}.log", "a") as out:
-        done = subprocess.run(cmd, cwd=project_root(), env=env, stdout=out, stderr=subprocess.STDOUT)
-    if done.returncode != 0:
-        raise RuntimeError(f"{job.kind} {job.into}/{job.name} failed (exit {done.returncode}); see "
-                           f"{run_dir.parent / (job.name + '.log')}")  # fmt: skip
+    log_path = run_dir.parent / f"{job.name}.log"
+    if server is not None:
+        returncode = server.run(module, args, log_path, job.threads)
+    else:
+        env = dict(os.environ, OMP_NUM_THREADS=str(job.threads))
+        with open(log_path, "a") as out:
+            returncode = subprocess.run([sys.executable, "-m", module, *args], cwd=project_root(), env=env, stdout=out,
+                                        stderr=subprocess.STDOUT).returncode  # fmt: skip
+    if returncode != 0:
+        raise RuntimeError(f"{job.kind} {job.into}/{job.name} failed (exit {returncode}); see {log_path}")
     if job.partial:  # stopped before its best epoch: not finished, so that a reader of later epochs resumes it
         (run_dir / "metrics.json").replace(run_dir / PARTIAL_METRICS)
         log.info("%s/%s made again as far as its readers need; its metrics are in %s", job.into, job.name, PARTIAL_METRICS)
