@@ -278,8 +278,10 @@ def collect_tables(results_dir: Path, sweeps: dict | None = None, caption: str =
         elif kind == "budget":  # seed 0's ladder; runs with the buffer hidden (a diagnostic) beside the heads
             seed0 = [r for r in recs + borrowed if r.get("seed", 0) == min(x.get("seed", 0) for x in recs + borrowed)]
             shown, hidden = [r for r in seed0 if not r.get("blank_buffer")], [r for r in seed0 if r.get("blank_buffer")]
-            table = hidden_budget_table if hidden else budget_table
-            parts.append(table(title, shown, _refs(physics, recs), *([hidden] if hidden else [])))
+            if hidden:
+                parts.append(hidden_budget_table(title, shown, _refs(physics, recs), hidden))
+            else:
+                parts.append(budget_table(title, shown, _refs(physics, recs)))
             figures.plot_budget(shown, _refs(physics, recs), fig_dir / f"{d}.png", title, hidden)
         elif kind == "buffer":
             full = recs + [r for r in borrowed if r["head"] != "none" and r["B"] not in {x["B"] for x in recs}]
