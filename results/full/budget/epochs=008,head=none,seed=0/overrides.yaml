@@ -1,0 +1,3 @@
+- data=sumo
+- ckpt_path='/work/persist/tables/full/converge/seed=0/checkpoints/ladder/epoch007.ckpt'
+- seed=0

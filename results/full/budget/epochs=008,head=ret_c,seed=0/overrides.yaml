@@ -1,0 +1,6 @@
+- experiment=sumo_retro
+- head=ret_c
+- seed=0
+- system.predictor_checkpoint='/work/persist/tables/full/converge/seed=0/checkpoints/ladder/epoch007.ckpt'
+- resume=true
+- trainer.enable_progress_bar=false
