@@ -1,4 +1,0 @@
-- data=sumo
-- ckpt_path='/work/persist/tables/full/budget/epochs=004,head=ret_c,seed=0/checkpoints/epoch019.ckpt'
-- eval.blank_buffer=true
-- trainer.enable_progress_bar=false

@@ -1,4 +1,0 @@
-- data=sumo
-- ckpt_path='/work/persist/tables/full/budget/epochs=004,head=ret_s,seed=0/checkpoints/epoch015.ckpt'
-- eval.blank_buffer=true
-- trainer.enable_progress_bar=false
