@@ -3,13 +3,11 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+from commands import command, succeeded
+
 TINY_SUMO = [
     "data.source.train_networks=1", "data.source.val_networks=1", "data.source.duration=90",
     "data.source.warmup=30", "data.source.network_size=[3,3]", "data.source.num_workers=1",
@@ -17,18 +15,11 @@ TINY_SUMO = [
 ]  # fmt: skip
 
 
-def run(module: str, *args: str) -> subprocess.CompletedProcess:
-    proc = subprocess.run([sys.executable, "-m", module, *args], cwd=ROOT, capture_output=True, text=True,
-                          timeout=600)  # fmt: skip
-    assert proc.returncode == 0, f"{module} failed:\n{proc.stdout[-3000:]}\n{proc.stderr[-5000:]}"
-    return proc
-
-
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("cli")
     run_dir = tmp / "train"
-    run("retrospect.train", "experiment=quick", "head=ret_c", "B=3", "trainer.max_epochs=2",
+    succeeded("retrospect.train", "experiment=quick", "head=ret_c", "B=3", "trainer.max_epochs=2",
         "trainer.enable_progress_bar=false", f"paths.cache_dir={tmp / 'cache'}", f"hydra.run.dir={run_dir}",
         "data.limit_train=64", "data.limit_val=32", *TINY_SUMO)  # fmt: skip
     return tmp, run_dir
@@ -53,17 +44,17 @@ def test_eval_reproduces_training_validation_and_runs_ood(trained):
     record = json.loads((run_dir / "metrics.json").read_text())
     ckpt = record["checkpoint"]
     out = tmp / "eval"
-    run("retrospect.eval", f"ckpt_path={ckpt}", f"hydra.run.dir={out}", "logger=none")
+    succeeded("retrospect.eval", f"ckpt_path={ckpt}", f"hydra.run.dir={out}", "logger=none")
     again = json.loads((out / "metrics.json").read_text())
     for m in ("minADE", "minFDE", "MR"):
         assert again[m] == pytest.approx(record[m], abs=1e-6), m
     ood_dir = tmp / "ood"
-    run("retrospect.eval", f"ckpt_path={ckpt}", f"hydra.run.dir={ood_dir}", "logger=none", "eval.agent_dropout=0.1")
+    succeeded("retrospect.eval", f"ckpt_path={ckpt}", f"hydra.run.dir={ood_dir}", "logger=none", "eval.agent_dropout=0.1")
     ood = json.loads((ood_dir / "metrics.json").read_text())
     assert ood["agent_dropout"] == 0.1 and len(ood["minADE"]) == 7
     assert ood["minADE"] != record["minADE"]
     near_dir = tmp / "ood_nearest"
-    run("retrospect.eval", f"ckpt_path={ckpt}", f"hydra.run.dir={near_dir}", "logger=none", "eval=ood_nearest")
+    succeeded("retrospect.eval", f"ckpt_path={ckpt}", f"hydra.run.dir={near_dir}", "logger=none", "eval=ood_nearest")
     near = json.loads((near_dir / "metrics.json").read_text())
     assert near["agent_dropout_select"] == "nearest" and near["minADE"] not in (record["minADE"], ood["minADE"])
 
@@ -72,7 +63,7 @@ def test_second_stage_trains_a_head_on_the_frozen_predictor(trained):
     tmp, run_dir = trained
     ckpt = run_dir / "checkpoints" / "last.ckpt"
     out = tmp / "stage2"
-    run("retrospect.train", "experiment=quick", "head=ret_s", "B=3", "trainer.max_epochs=1", "logger=none",
+    succeeded("retrospect.train", "experiment=quick", "head=ret_s", "B=3", "trainer.max_epochs=1", "logger=none",
         "trainer.enable_progress_bar=false", "system.freeze_predictor=true", f"system.predictor_checkpoint={ckpt}",
         f"paths.cache_dir={tmp / 'cache'}", f"hydra.run.dir={out}", "data.limit_train=64", "data.limit_val=32",
         *TINY_SUMO)  # fmt: skip
@@ -88,7 +79,7 @@ def test_second_stage_trains_a_head_on_the_frozen_predictor(trained):
 def test_data_command_prints_counts_and_draws(trained, tmp_path):
     tmp, _ = trained
     png = tmp_path / "rollout.png"
-    proc = run("retrospect.data", f"paths.cache_dir={tmp / 'cache'}", f"plot={png}", f"hydra.run.dir={tmp_path}",
+    proc = succeeded("retrospect.data", f"paths.cache_dir={tmp / 'cache'}", f"plot={png}", f"hydra.run.dir={tmp_path}",
                *TINY_SUMO)  # fmt: skip
     summary = json.loads(proc.stdout[: proc.stdout.rindex("}") + 1])
     assert summary["train"]["samples"] > 0 and summary["val"]["samples"] > 0
@@ -97,8 +88,7 @@ def test_data_command_prints_counts_and_draws(trained, tmp_path):
 
 
 def test_typo_fails_before_any_work(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "retrospect.train", "data.rolout_steps=3",
-                           f"hydra.run.dir={tmp_path}"], cwd=ROOT, capture_output=True, text=True)  # fmt: skip
+    proc = command("retrospect.train", "data.rolout_steps=3", f"hydra.run.dir={tmp_path}")
     assert proc.returncode != 0
     assert "rolout_steps" in proc.stderr
     assert not (tmp_path / "checkpoints").exists()

@@ -2,30 +2,26 @@
 
 from __future__ import annotations
 
-import os
 import subprocess
-import sys
 import traceback
-from pathlib import Path
 
 import pytest
 from hydra.errors import InstantiationException
 
+from commands import command as run_command
 from retrospect.cli_errors import FULL_TRACEBACK_HINT, named_error, one_line
 from retrospect.config.validation import validate_config
 from retrospect.errors import ConfigValueError, DataSourceError, NoScenariosError
 from synthetic import SyntheticSource
 from test_config import compose_train, options
 
-ROOT = Path(__file__).resolve().parents[1]
-
 
 def command(module: str, *args: str, full_error: bool = False) -> subprocess.CompletedProcess:
-    env = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"}
-    if full_error:
-        env["HYDRA_FULL_ERROR"] = "1"
-    return subprocess.run([sys.executable, "-m", module, *args], cwd=ROOT, capture_output=True, text=True, env=env,
-                          timeout=300)  # fmt: skip
+    with pytest.MonkeyPatch.context() as env:
+        env.delenv("HYDRA_FULL_ERROR", raising=False)
+        if full_error:
+            env.setenv("HYDRA_FULL_ERROR", "1")
+        return run_command(module, *args, timeout=300)
 
 
 # ---- ranges, checked right after composition --------------------------------------------------------------------

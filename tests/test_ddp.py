@@ -17,9 +17,9 @@ import pytest
 from lightning.pytorch.trainer.connectors.data_connector import _get_distributed_sampler
 from lightning.pytorch.utilities.data import _is_dataloader_shuffled
 
+from commands import succeeded_in_subprocess as run
 from retrospect.errors import ConfigValueError
 from retrospect.train import check_process_launch
-from test_cli import run
 from test_system import datamodule
 
 VAL_SCENARIOS = 33  # odd: with 2 ranks a padding sampler evaluates one scenario twice

@@ -6,29 +6,20 @@ from __future__ import annotations
 import json
 import re
 import shlex
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 import torch
 from omegaconf import OmegaConf
 
+from commands import succeeded
 from conftest import SHARED_DATA, shared_path
 from retrospect.errors import CheckpointError, DataSourceError, NoScenariosError
 from retrospect.eval import data_config_for_eval, system_without_checkpoint, with_checkpoint_data
 from test_cli import TINY_SUMO
 from test_config import CONF, compose_train
 
-ROOT = Path(__file__).resolve().parents[1]
 QUIET = ["trainer.enable_progress_bar=false", "logger=none"]
-
-
-def run(module: str, *args: str) -> subprocess.CompletedProcess:
-    proc = subprocess.run([sys.executable, "-m", module, *args], cwd=ROOT, capture_output=True, text=True,
-                          timeout=600)  # fmt: skip
-    assert proc.returncode == 0, f"{module} failed:\n{proc.stdout[-3000:]}\n{proc.stderr[-5000:]}"
-    return proc
 
 
 def metrics(run_dir: Path) -> dict:
@@ -40,8 +31,8 @@ def metrics(run_dir: Path) -> dict:
 def one_step_sumo(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("one_step")
     data = ["data.steps=1", f"paths.cache_dir={tmp / 'cache'}", "data.limit_train=32", "data.limit_val=16", *TINY_SUMO]
-    run("retrospect.train", "experiment=quick", "head=ret_c", "B=2", "trainer.max_epochs=1", f"hydra.run.dir={tmp / 'train'}",
-        *data, *QUIET)  # fmt: skip
+    succeeded("retrospect.train", "experiment=quick", "head=ret_c", "B=2", "trainer.max_epochs=1",
+              f"hydra.run.dir={tmp / 'train'}", *data, *QUIET)  # fmt: skip
     return tmp, data
 
 
@@ -49,14 +40,14 @@ def test_one_step_rollouts_train_and_evaluate(one_step_sumo):
     tmp, _ = one_step_sumo
     trained = metrics(tmp / "train")
     assert trained["R"] == 1 and len(trained["minADE"]) == len(trained["MR"]) == 1
-    run("retrospect.eval", f"ckpt_path={trained['checkpoint']}", f"hydra.run.dir={tmp / 'eval'}", *QUIET)
+    succeeded("retrospect.eval", f"ckpt_path={trained['checkpoint']}", f"hydra.run.dir={tmp / 'eval'}", *QUIET)
     again = metrics(tmp / "eval")
     assert again["dataset"] == "sumo" and again["minADE"] == pytest.approx(trained["minADE"], abs=1e-6)
 
 
 def test_a_predictor_with_nothing_to_train_is_evaluated_without_checkpoint(one_step_sumo):
     tmp, data = one_step_sumo
-    run("retrospect.eval", "model=constant_velocity", "K=1", f"hydra.run.dir={tmp / 'cv'}", *data, *QUIET)
+    succeeded("retrospect.eval", "model=constant_velocity", "K=1", f"hydra.run.dir={tmp / 'cv'}", *data, *QUIET)
     record = metrics(tmp / "cv")
     assert record["model"] == "PhysicsPredictor" and record["head"] == "none" and record["checkpoint"] is None
     assert record["K"] == 1 and len(record["minADE"]) == 1 and record["minADE"][0] > 0
@@ -74,7 +65,7 @@ def test_argoverse_openloop_trains_and_evaluates_on_other_recordings(tmp_path):
     a folder holding only a val split, given by overrides of the checkpoint's own data group."""
     csvs = sorted(shared_path("argoverse1_forecasting", "data").glob("*.csv"))
     cache = tmp_path / "cache"
-    run("retrospect.train", "data=argoverse_openloop", "model=gru", "head=none", "trainer.max_epochs=1",
+    succeeded("retrospect.train", "data=argoverse_openloop", "model=gru", "head=none", "trainer.max_epochs=1",
         "data.source.limit_files=40", "data.limit_train=32", "data.limit_val=16", f"paths.cache_dir={cache}",
         f"hydra.run.dir={tmp_path / 'train'}", *QUIET)  # fmt: skip
     trained = metrics(tmp_path / "train")
@@ -83,7 +74,7 @@ def test_argoverse_openloop_trains_and_evaluates_on_other_recordings(tmp_path):
     other.mkdir()
     for csv in csvs[-10:]:
         (other / csv.name).symlink_to(csv)
-    run("retrospect.eval", f"ckpt_path={trained['checkpoint']}", f"data.source.root={other}",
+    succeeded("retrospect.eval", f"ckpt_path={trained['checkpoint']}", f"data.source.root={other}",
         "data.source.split_dirs={val: .}", f"hydra.run.dir={tmp_path / 'eval'}", *QUIET)  # fmt: skip
     record = metrics(tmp_path / "eval")
     assert record["dataset"] == "argoverse_openloop" and len(record["minADE"]) == 1
@@ -198,7 +189,7 @@ def test_argoverse2_sample_overrides_build_only_val(which, tmp_path):
     pytest.importorskip("av2", reason="av2 (extra retrospect[av2]) is not installed")
     shared_path("argoverse2_forecasting" if which == 0 else "argoverse2_sensor_tracks")
     out = tmp_path / "run"
-    proc = run("retrospect.data", "data=argoverse2", *DOCUMENTED["argoverse2"][which], f"paths.cache_dir={tmp_path}",
+    proc = succeeded("retrospect.data", "data=argoverse2", *DOCUMENTED["argoverse2"][which], f"paths.cache_dir={tmp_path}",
                f"hydra.run.dir={out}")  # fmt: skip
     start = proc.stdout.index("\n{") + 1  # after the log lines of the build
     summary = json.loads(proc.stdout[start : proc.stdout.rindex("}") + 1])

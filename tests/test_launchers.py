@@ -19,10 +19,10 @@ from lightning.pytorch.plugins.precision import MixedPrecision
 from lightning.pytorch.strategies import SingleDeviceStrategy
 from torch.utils.data._utils.pin_memory import pin_memory
 
+from commands import succeeded_in_subprocess as run
 from retrospect.config.validation import validate_config
 from retrospect.errors import ConfigValueError
 from retrospect.train import CONFIG_DIR, build_datamodule, check_process_launch
-from test_cli import run
 from test_config import compose_train, resolved
 from test_system import datamodule, system
 
