@@ -92,3 +92,8 @@ def tiny_sumo(tmp_path_factory) -> list[str]:
     overrides = [*TINY_SUMO, f"paths.cache_dir={tmp_path_factory.mktemp('tiny_sumo') / 'cache'}"]
     build_datamodule(compose_train(overrides).data).prepare_data()
     return overrides
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The tests marked ``slow`` first: with ``-n 2`` a long one collected last would leave the other worker idle."""
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)  # stable: the rest keep their order

@@ -50,6 +50,7 @@ def runs(tiny_sumo, tmp_path_factory):
     return tmp, checkpoint
 
 
+@pytest.mark.slow
 def test_ddp_training_validates_like_one_process_on_the_same_weights(runs):
     tmp, _ = runs
     assert (tmp / "train" / "train_ddp_process_1.log").is_file()  # rank 1 ran, in the same run directory
@@ -60,6 +61,7 @@ def test_ddp_training_validates_like_one_process_on_the_same_weights(runs):
     assert_same_validation(ddp, results(tmp / "eval1"))
 
 
+@pytest.mark.slow
 def test_ddp_evaluation_equals_one_process(runs, tiny_sumo):
     tmp, checkpoint = runs
     run("retrospect.eval", "trainer=ddp", f"ckpt_path={checkpoint}", "logger=none", f"hydra.run.dir={tmp / 'eval2'}")

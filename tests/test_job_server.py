@@ -29,6 +29,7 @@ def numbers(run_dir: Path) -> dict:
     return {k: record[k] for k in ("minADE", "minFDE", "MR")}
 
 
+@pytest.mark.slow
 def test_a_job_in_the_server_gives_the_numbers_of_its_own_subprocess(server, tmp_path):
     data = [*DATA, f"paths.cache_dir={tmp_path / 'cache'}"]
     runs = {}
