@@ -2,10 +2,10 @@
 
 Each job is a command (``retrospect.train resume=true`` or ``retrospect.eval``) into its own run directory under
 ``out_dir`` (checkpoints, logs: not tracked), run as a fork of the job server (tables/job_server.py: the imports
-done once) or as its own subprocess, with the same numbers. A finished run's small files are copied to ``results_dir``, which is
-tracked, so the tables rebuild on a fresh clone: metrics.json, per_scenario.npz, the composed config and overrides,
-the validation curve (curve.csv), and which run it read (source.json: a record made from an earlier run of its
-source is stale).
+done once) or as its own subprocess, with the same numbers. A finished run's small files are copied to
+``results_dir``, which is tracked, so the tables rebuild on a fresh clone: metrics.json, per_scenario.npz, the
+composed config and overrides, the validation curve (curve.csv), and which run it read (source.json: a record made
+from an earlier run of its source is stale).
 """
 
 from __future__ import annotations
