@@ -13,8 +13,7 @@ from pathlib import Path
 from retrospect.tables.job_server import JobServer
 
 ROOT = Path(__file__).resolve().parents[1]
-COMMANDS = ("retrospect.train", "retrospect.eval", "retrospect.data", "retrospect.tables", "retrospect.stream",
-            "retrospect.submit")  # fmt: skip
+COMMANDS = ("retrospect.train", "retrospect.eval", "retrospect.data", "retrospect.tables")  # those the tests run here
 
 
 @functools.cache
