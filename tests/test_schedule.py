@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import threading
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -250,6 +251,13 @@ def test_a_baseline_made_again_for_early_rungs_trains_only_as_far_as_they_read()
     lines = status(sweeps, [0], plan, is_done=lambda j: False, plan_record=plan, on_record=lambda j: j.key in record)
     again = "(on record; again, for the runs that read it: up to epoch 4 at most)"
     assert f"converge, seed 0: 0/1 done; to run: seed=0 {again}" in lines
+    # made partly before, 8 epochs of it (Job.finished): far enough for these readers, so the budget goes on at once
+    def partly(job: Job, epochs: int | None) -> Job:
+        return replace(job, again=True, partial=epochs or 0)
+
+    lines = status(sweeps, [0], plan, is_done=lambda j: 0 < j.partial <= 8, plan_record=plan,
+                   on_record=lambda j: j.key in record, run_again=partly)  # fmt: skip
+    assert "converge, seed 0: 1/1 done" in lines and any(line.startswith("budget, seed 0: 1/3 done") for line in lines)
     # a reader of its best checkpoint (main) needs the whole run
     settlement = settled(graph, plan, lambda j: j.key in everything - {"budget/epochs=002", "main/head=ret_c"})
     assert settlement.needs == {"converge/seed=0": None}

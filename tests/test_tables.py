@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import subprocess
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -160,7 +161,7 @@ def test_a_training_on_record_runs_again_only_to_its_best_epoch(tmp_path):
     assert evaluation.overrides == ["eval=ood"] and evaluation.again
     # its readers need only the first 4 epochs of its ladder: it stops there, partial (not the record's numbers)
     early = run_again(Job("train", "converge", "seed=0", ["seed=0"]), tmp_path, epochs=4)
-    assert early.overrides == ["seed=0", "trainer.max_epochs=4"] and early.partial
+    assert early.overrides == ["seed=0", "trainer.max_epochs=4"] and early.partial == 4
     late = run_again(Job("train", "converge", "seed=0", ["seed=0"]), tmp_path, epochs=20)
     assert late.overrides == ["seed=0", "trainer.max_epochs=14"] and not late.partial
 
@@ -177,9 +178,12 @@ def test_a_training_made_again_partly_is_left_unfinished_for_later_readers(tmp_p
         return subprocess.CompletedProcess(cmd, 0)
 
     monkeypatch.setattr(runner.subprocess, "run", train)
-    job = Job("train", "converge", "seed=0", ["trainer.max_epochs=2"], again=True, partial=True)
+    job = Job("train", "converge", "seed=0", ["trainer.max_epochs=2"], again=True, partial=2)
     run_dir = runner.run_job(job, tmp_path)
-    assert not job.finished(tmp_path) and (run_dir / runner.PARTIAL_METRICS).is_file()
+    assert (run_dir / runner.PARTIAL_METRICS).is_file() and not (run_dir / "metrics.json").is_file()
+    # as far as its readers need it is done, also for readers of fewer epochs; one that needs more resumes it
+    assert job.finished(tmp_path) and replace(job, partial=1).finished(tmp_path)
+    assert not replace(job, partial=4).finished(tmp_path) and not replace(job, partial=0).finished(tmp_path)
     # the rungs it has trained are planned from it; a later one is left to the run that trains that far
     jobs = plan_sweep("budget", {"train": ["head=ret_c"], "of": "converge", "rungs": [1, 2, 4]}, [0], [], [], Runs(tmp_path))
     assert [(j.name, j.reads_epochs) for j in jobs] == [

@@ -36,7 +36,8 @@ def sweeps_of(cfg: DictConfig) -> dict:
 
 def planner(cfg: DictConfig, sweeps: dict, out_dir: Path, results_dir: Path) -> dict:
     """The arguments the scheduler shares between ``run`` and ``status``: seeds, the plan of a unit from the run
-    directories and from the published record, which jobs are on record, the seeds of the runs there."""
+    directories and from the published record, which jobs are on record, the seeds of the runs there, how a job on
+    record is made again."""
     budgets = OmegaConf.to_container(cfg.profile.overrides) or {}
     local, record = Runs(out_dir), Runs(results_dir, published=True)
 
@@ -45,6 +46,7 @@ def planner(cfg: DictConfig, sweeps: dict, out_dir: Path, results_dir: Path) -> 
 
     return {"seeds": list(cfg.profile.seeds), "plan": planned_from(local), "plan_record": planned_from(record),
             "on_record": lambda job: on_record(job, results_dir),
+            "run_again": lambda job, epochs: run_again(job, results_dir, epochs),
             "seeds_on_disk": lambda sweep: {run_seed(d) for runs in (local, record) for d in runs.finished([sweep])}}  # fmt: skip
 
 
@@ -56,7 +58,7 @@ def run_experiments(cfg: DictConfig, sweeps: dict, out_dir: Path, results_dir: P
 
     server = JobServer(Path(project_root()))  # the jobs start as forks of one process that has imported them
     run_sweeps(sweeps, **planner(cfg, sweeps, out_dir, results_dir), run_job=lambda job: run_job(job, out_dir, server),
-               publish=publish_job, run_again=lambda job, epochs: run_again(job, results_dir, epochs), cores=cfg.cores)
+               publish=publish_job, cores=cfg.cores)
 
 
 @hydra.main(version_base="1.3", config_path=str(Path(project_root()) / "conf"), config_name="tables")

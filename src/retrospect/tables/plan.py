@@ -33,6 +33,9 @@ from omegaconf import DictConfig, ListConfig, OmegaConf
 
 from retrospect.errors import RetrospectError
 
+#: Where a training made again only partly (``Job.partial``) keeps its metrics: metrics.json marks a finished run.
+PARTIAL_METRICS = "metrics.partial.json"
+
 SWEEP_KEYS = {"train", "eval", "of", "heads_only", "rungs", "from_epoch", "seeds", "threads", "into", "table", "title",
               "baseline_from", "reference"}  # fmt: skip
 
@@ -52,7 +55,7 @@ class Job:
     threads: int = 1  # torch threads (OMP_NUM_THREADS)
     source: str = ""  # the run whose checkpoint it reads (its key): the predictor it starts from, or the run it evaluates
     again: bool = False  # on record, run again only for its checkpoints: the record stays as it is
-    partial: bool = False  # run again only up to the ladder rung its readers need: its final numbers are not the record's
+    partial: int = 0  # run again only this many epochs, the ladder rungs its readers need: not the record's numbers
     reads_epochs: int | None = None  # the epochs of its source's ladder it reads (a rung, from_epoch); None: the best
 
     @property
@@ -63,7 +66,13 @@ class Job:
         return out_dir / self.into / self.name
 
     def finished(self, out_dir: Path) -> bool:
-        return (self.run_dir(out_dir) / "metrics.json").is_file()
+        """It has written metrics.json, or, made again only partly, it has trained as far as its readers need now
+        (an earlier partial run may have trained further: its ladder checkpoint after ``partial`` epochs is there)."""
+        run_dir = self.run_dir(out_dir)
+        if (run_dir / "metrics.json").is_file():
+            return True
+        far_enough = run_dir / "checkpoints" / "ladder" / f"epoch{self.partial - 1:03d}.ckpt"
+        return bool(self.partial) and (run_dir / PARTIAL_METRICS).is_file() and far_enough.is_file()
 
 
 def run_again(job: Job, record: Path, epochs: int | None = None) -> Job:
@@ -73,13 +82,13 @@ def run_again(job: Job, record: Path, epochs: int | None = None) -> Job:
     a later reader needs more). Stopping is by ``trainer.max_epochs``, which a cosine schedule's length follows: the
     re-made numbers match the record only for schedules that do not depend on it (the converged baselines'
     ReduceLROnPlateau)."""
-    stop, partial = [], False
+    stop, partial = [], 0
     if job.kind == "train":
         ckpt = json.loads((job.run_dir(record) / "metrics.json").read_text()).get("checkpoint") or ""
         if best := re.fullmatch(r"epoch(\d+)\.ckpt", Path(ckpt).name):
             until = int(best[1]) + 1
-            partial = epochs is not None and epochs < until
-            stop = [f"trainer.max_epochs={epochs if partial else until}"]
+            partial = epochs if epochs is not None and epochs < until else 0
+            stop = [f"trainer.max_epochs={partial or until}"]
     return replace(job, overrides=[*job.overrides, *stop], again=True, partial=partial)
 
 

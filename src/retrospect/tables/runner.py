@@ -23,7 +23,7 @@ import pandas as pd
 
 from retrospect.config.schema import project_root
 from retrospect.tables.job_server import JobServer
-from retrospect.tables.plan import Job
+from retrospect.tables.plan import PARTIAL_METRICS, Job
 from retrospect.utils.csv_log import read_csv_log
 
 log = logging.getLogger("retrospect.tables")
@@ -31,9 +31,6 @@ log = logging.getLogger("retrospect.tables")
 #: Files of a run directory that are published (small: no checkpoints, no event files).
 PUBLISHED = {"metrics.json": "metrics.json", "per_scenario.npz": "per_scenario.npz",
              ".hydra/config.yaml": "config.yaml", ".hydra/overrides.yaml": "overrides.yaml"}  # fmt: skip
-
-#: Where a training made again only partly (``Job.partial``) keeps its metrics: metrics.json marks a finished run.
-PARTIAL_METRICS = "metrics.partial.json"
 
 
 def command(job: Job, out_dir: Path) -> tuple[str, list[str]]:

@@ -151,7 +151,8 @@ def settled(graph: dict[Unit, list[Unit]], plan_record: Callable[[str, int], lis
 def status(sweeps: dict[str, dict], seeds: list[int], plan: Callable[[str, int], list[Job]],
            is_done: Callable[[Job], bool], seeds_on_disk: Callable[[str], set[int]] = lambda sweep: set(),
            plan_record: Callable[[str, int], list[Job]] = nothing_on_record,
-           on_record: Callable[[Job], bool] = lambda job: False) -> list[str]:  # fmt: skip
+           on_record: Callable[[Job], bool] = lambda job: False,
+           run_again: Callable[[Job, int | None], Job] = mark_again) -> list[str]:  # fmt: skip
     """Per unit, one line: its finished and total jobs, or what it waits for; nothing runs (``stage=status``)."""
 
     def why(job: Job) -> str:
@@ -176,7 +177,7 @@ def status(sweeps: dict[str, dict], seeds: list[int], plan: Callable[[str, int],
         except RetrospectError as err:  # a source outside the plan has not run yet
             lines.append(f"{name}, seed {seed}: cannot be planned yet: {err}")
             continue
-        todo = [j for j in settlement.to_run((name, seed), jobs, on_record, mark_again) if not is_done(j)]
+        todo = [j for j in settlement.to_run((name, seed), jobs, on_record, run_again) if not is_done(j)]
         if not todo:
             finished.add((name, seed))
         line = f"{name}, seed {seed}: {len(jobs) - len(todo)}/{len(jobs)} done"
