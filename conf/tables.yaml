@@ -157,6 +157,16 @@ sweeps:
     of: interaction
     baseline_from: converge_interaction
     title: "Diagnostic: the INTERACTION heads with the buffer hidden"
+  ood_interaction:  # real interactions: does missing a tenth of the neighbours bite where agents negotiate?
+    eval: ["eval=ood"]
+    of: [converge_interaction, interaction]
+    reference: [converge_interaction, interaction]
+    title: "Out-of-distribution on INTERACTION: a random 10 % of the non-target agents missed in every step"
+  ood_leader_interaction:
+    eval: ["eval=ood_leader"]
+    of: [converge_interaction, interaction]
+    reference: [converge_interaction, interaction]
+    title: "Out-of-distribution on INTERACTION: the target's leaders missed in every step"
   # ---- Latent memory (the paper's future work): LAformer model.memory=6 (the target states of its last 6 steps), ----
   # ---- alone and under Ret-C; memory trains with the predictor, so all four train in one stage, same recipe     ----
   memory:

@@ -4,7 +4,8 @@ caption: "Profile `paper`: the paper's budgets on a GPU (trainer.accelerator=aut
 seeds: [0, 1, 2]
 experiments: [physics, converge, main, blank, budget, blank_budget, buffer, one_stage, physics_retro, ood, ood_nearest, ood_all, ood_leader,
               converge_dense, dense, ood_dense, ood_leader_dense, physics_av, converge_av, argoverse, blank_av, physics_interaction, converge_interaction, interaction,
-              blank_interaction, memory, blank_memory, memory_warm, blank_memory_warm, memory_interaction, blank_memory_interaction]
+              blank_interaction, ood_interaction, ood_leader_interaction,
+              memory, blank_memory, memory_warm, blank_memory_warm, memory_interaction, blank_memory_interaction]
 common: ["trainer.accelerator=auto", "data.num_workers=4"]
 overrides:
   converge: ["trainer.max_epochs=100", "callbacks.early_stopping.patience=6"]
