@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from commands import command, succeeded
@@ -52,6 +53,9 @@ def test_eval_reproduces_training_validation_and_runs_ood(trained):
     succeeded("retrospect.eval", f"ckpt_path={ckpt}", f"hydra.run.dir={ood_dir}", "logger=none", "eval.agent_dropout=0.1")
     ood = json.loads((ood_dir / "metrics.json").read_text())
     assert ood["agent_dropout"] == 0.1 and len(ood["minADE"]) == 7
+    missed = ood["agents_missed"]  # counted over the evaluated rollouts: about a tenth of their non-target agents
+    assert missed["rollouts"] == len(np.load(ood_dir / "per_scenario.npz")["source_ids"]) and missed["agents"] > 0
+    assert 0.05 < missed["agents_missed"] / missed["agents"] < 0.15 and "agents_missed" not in record
     assert ood["minADE"] != record["minADE"]
     near_dir = tmp / "ood_nearest"
     succeeded("retrospect.eval", f"ckpt_path={ckpt}", f"hydra.run.dir={near_dir}", "logger=none", "eval=ood_nearest")

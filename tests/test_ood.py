@@ -42,6 +42,16 @@ def test_leader_dropout_hits_a_fraction_p_of_the_scenarios():
     assert len(AgentDropout(0.0, select="leader").dropped(straight_road())) == 0
 
 
+def test_what_a_dropout_misses_is_counted():
+    road = straight_road()
+    alone = RolloutSample("alone@0", road.tracks[:1], road.valid[:1], road.sizes[:1], road.types[:1],
+                          *[getattr(road, f) for f in list(road.__dataclass_fields__)[5:]])  # the target only
+    counts = AgentDropout(1.0, select="leader").missed([road, alone])
+    assert counts == {"rollouts": 2, "rollouts_missing_agents": 1, "agents": 4, "agents_missed": 2}
+    assert AgentDropout(1.0).missed([road])["agents_missed"] == 4  # random, p=1: every non-target agent
+    assert AgentDropout(0.0).missed([road])["agents_missed"] == 0
+
+
 def test_every_dropout_selection_passes_the_schemas():
     """The selections are declared once (transforms.SELECTIONS): ``eval=ood_leader`` and ``data.agent_dropout_select``
     admit each of them."""

@@ -323,6 +323,31 @@ def test_every_table_kind_with_seeds_intervals_and_physics_rows(tmp_path):
     assert all((tmp_path / "figures" / f).stat().st_size > 5000 for f in figures)
 
 
+def test_an_ood_table_says_what_was_missed_and_whether_the_degradation_and_its_recovery_are_measurable(tmp_path):
+    sweeps = {"converge": {"train": [], "table": "curve", "title": "Converged"}, "main": {"train": [], "title": "Main"},
+              "ood": {"eval": [], "reference": ["converge", "main"], "title": "OOD"},
+              "mild": {"eval": [], "reference": ["converge", "main"], "title": "Mild"}}  # fmt: skip
+    base = scenario_errors(1.0, 1)
+    missed = {"rollouts": 200, "rollouts_missing_agents": 150, "agents": 3000, "agents_missed": 300}
+
+    def runs(into: str, base_errors, head_errors, **extra) -> None:
+        for head, errors in (("none", base_errors), ("ret_c", head_errors)):
+            write_run(tmp_path, into, f"head={head},seed=0", head, errors.mean(0).tolist(), per_scenario=errors, **extra)
+
+    runs("converge", base, base * 0.9)  # in distribution; the head's run stands in main's place
+    (tmp_path / "main").mkdir()
+    (tmp_path / "converge" / "head=ret_c,seed=0").rename(tmp_path / "main" / "head=ret_c,seed=0")
+    # under the shift the baseline degrades by 0.3 m on every scenario, the head by 0.1 m: two thirds avoided
+    runs("ood", base + 0.3, base * 0.9 + 0.1, agent_dropout=0.1, agents_missed=missed)
+    # a mild shift: no more than noise (centred), so there is no share to speak of
+    runs("mild", base + zero_mean_noise(base.shape, 3), base * 0.9 + zero_mean_noise(base.shape, 4), agent_dropout=0.1)
+    text = collect_tables(tmp_path, sweeps).read_text()
+    ood, mild = text.split("### OOD")[1].split("###")[0], text.split("### Mild")[1]
+    assert "300 of 3,000 non-target agents missed (10.0 %), in 150 of 200 rollouts" in ood
+    assert "avoids 67 % of the degradation (+0.200 m, 95 % CI [+0.200, +0.200])" in ood
+    assert "does not measurably degrade here" in mild and "contains 0" in mild and "avoids" not in mild
+
+
 def test_the_budget_heads_with_their_buffer_hidden_measure_what_needs_the_buffer(tmp_path):
     rung = scenario_errors(3.0, 7)
     base = write_run(tmp_path, "budget", "epochs=001,head=none,seed=0", "none", [3.0, 3.0, 3.0], predictor_epochs=1,

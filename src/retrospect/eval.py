@@ -174,6 +174,9 @@ def run(cfg: DictConfig, overrides: list[str] | None = None) -> dict:
     record["dataset"] = data_cfg.name  # the evaluated data, which may differ from the composed default
     record["blank_buffer"] = cfg.eval.blank_buffer
     record["agent_dropout_select"] = cfg.eval.agent_dropout_select
+    if datamodule.agent_dropout.p > 0:
+        record["agents_missed"] = datamodule.agents_missed()
+        log.info("agent dropout: %s", record["agents_missed"])
     if not trainer.is_global_zero:  # every DDP rank runs this command (metrics synced); rank 0 writes the files
         return record
     write_per_scenario(Path(output_dir) / "per_scenario.npz", system.per_scenario.get("test"))

@@ -228,6 +228,11 @@ class RolloutDataModule(L.LightningDataModule):
         return self._loader("val", False, self.eval_batch_size)
 
     # ---- reporting ---------------------------------------------------------------------------------------------
+    def agents_missed(self, split: str = "val") -> dict[str, int]:
+        """What the split's OOD agent dropout misses (``AgentDropout.missed``) over the rollouts it evaluates."""
+        samples = RolloutDataset(self.stores.get(split) or self.load_or_build(split), self.limit_val)
+        return self.agent_dropout.missed(samples[i] for i in range(len(samples)))
+
     def summary(self) -> dict:
         """Counts per split: samples, discards by reason, mean agents and lane segments per step sample."""
         out = {}

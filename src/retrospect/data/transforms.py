@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import zlib
+from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
@@ -99,6 +100,18 @@ class AgentDropout:
         if self.select == "nearest":
             return 1 + np.sort(np.argsort(closest_approach(sample), kind="stable")[:count])
         return 1 + np.sort(rng.choice(n, size=count, replace=False))
+
+    def missed(self, samples: Iterable[RolloutSample]) -> dict[str, int]:
+        """What the dropout misses over ``samples``: their non-target agents, how many of those it drops, and in how
+        many rollouts any (an evaluation reports it, so that a shift that misses nothing shows as such)."""
+        counts = {"rollouts": 0, "rollouts_missing_agents": 0, "agents": 0, "agents_missed": 0}
+        for sample in samples:
+            dropped = len(self.dropped(sample))
+            counts["rollouts"] += 1
+            counts["rollouts_missing_agents"] += dropped > 0
+            counts["agents"] += sample.num_agents - 1
+            counts["agents_missed"] += dropped
+        return counts
 
     def __call__(self, sample: RolloutSample) -> RolloutSample:
         drop = self.dropped(sample)

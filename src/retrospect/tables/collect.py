@@ -18,7 +18,7 @@ from omegaconf import OmegaConf
 
 from retrospect import heads
 from retrospect.tables import figures
-from retrospect.tables.stats import bootstrap_interval, mean_std, paired_differences
+from retrospect.tables.stats import Interval, bootstrap_interval, change_of_differences, mean_std, paired_differences
 
 
 def head_label(head: str) -> str:
@@ -76,14 +76,21 @@ def seed_pairs(runs: list[dict], base: list[dict]) -> list[tuple[Path, Path]]:
     return [(Path(r["run_dir"]), Path((by_seed.get(r.get("seed")) or base[0])["run_dir"])) for r in runs]
 
 
-def difference_cell(runs: list[dict], base: list[dict]) -> str:
+def difference_interval(runs: list[dict], base: list[dict]) -> Interval | None:
     """The paired bootstrap 95 % interval of the runs' final-step minADE difference to their baseline (same seeds,
-    same validation scenarios); empty where the per-scenario files are missing."""
+    same validation scenarios); None where the per-scenario files are missing."""
     diff = paired_differences(seed_pairs(runs, base))
-    if diff is None:
-        return ""
-    iv = bootstrap_interval(diff)
+    return None if diff is None else bootstrap_interval(diff)
+
+
+def interval_text(iv: Interval) -> str:
     return f"{iv.mean:+.3f} [{iv.low:+.3f}, {iv.high:+.3f}]" + (" (contains 0)" if iv.contains_zero else "")
+
+
+def difference_cell(runs: list[dict], base: list[dict]) -> str:
+    """``difference_interval`` as a table cell; empty where it cannot be computed."""
+    iv = difference_interval(runs, base)
+    return "" if iv is None else interval_text(iv)
 
 
 def main_table(title: str, recs: list[dict], pool: list[dict], reference: list[dict] | None = None) -> str:
@@ -112,6 +119,10 @@ def main_table(title: str, recs: list[dict], pool: list[dict], reference: list[d
     first = next((r for r in recs if not r.get("physics")), recs[0])
     conv = first.get("metric_conventions", {})
     dropout = f"{first.get('agent_dropout', 0.0)} ({first.get('agent_dropout_select', 'random')})"
+    if missed := next((r["agents_missed"] for r in recs if r.get("agents_missed")), None):  # the same for every model
+        dropout += (f": {missed['agents_missed']:,} of {missed['agents']:,} non-target agents missed "
+                    f"({100 * missed['agents_missed'] / max(missed['agents'], 1):.1f} %), in "
+                    f"{missed['rollouts_missing_agents']:,} of {missed['rollouts']:,} rollouts")  # fmt: skip
     epochs = sorted({r.get("predictor_epochs") for r in recs if r.get("predictor_epochs") and not r.get("physics")})
     lines += ["", f"Data `{first['dataset']}`, split `val`, agent dropout {dropout}"
               + (", buffer hidden (diagnostic)" if first.get("blank_buffer") else "")
@@ -133,7 +144,8 @@ def memory_note(head: str, memory: int, runs: list[dict], recs: list[dict]) -> s
 
 
 def recovery_note(head: str, runs: list[dict], base: list[dict], reference: list[dict]) -> str:
-    """The share of the baseline's OOD degradation (final step) that this head does not suffer."""
+    """The share of the baseline's OOD degradation (final step) that this head does not suffer, with paired
+    intervals of the degradation and of what the head avoids of it (same scenarios with and without the shift)."""
     if head == "none" or not base:
         return ""
     ref_base = [r for r in reference if r["head"] == "none" and r.get("model") == runs[0].get("model")]
@@ -142,10 +154,20 @@ def recovery_note(head: str, runs: list[dict], base: list[dict], reference: list
         return ""
     final = lambda rs: mean_std([r["minADE"][-1] for r in rs])[0]  # noqa: E731
     d_base, d_head = final(base) - final(ref_base), final(runs) - final(ref_head)
-    if d_base <= 0:
-        return f"\n{head_label(head)}: the baseline does not degrade here ({d_base:+.3f} m), so there is nothing to recover."
-    return (f"\n{head_label(head)}: the baseline degrades by {d_base:+.3f} m at the final step, {head_label(head)} by "
-            f"{d_head:+.3f} m: it avoids {100 * (1 - d_head / d_base):.0f} % of the degradation.")  # fmt: skip
+    degradation = difference_interval(base, ref_base)
+    measured = f" (95 % CI {bounds(degradation)})" if degradation is not None else ""
+    if d_base <= 0 or (degradation is not None and degradation.contains_zero):
+        return (f"\n{head_label(head)}: the baseline does not measurably degrade here ({d_base:+.3f} m{measured}), so "
+                "there is no share of a degradation to recover.")  # fmt: skip
+    change = change_of_differences(seed_pairs(runs, base), seed_pairs(ref_head, ref_base))
+    avoided = "" if change is None else f" ({-change.mean():+.3f} m, 95 % CI {bounds(bootstrap_interval(-change))})"
+    return (f"\n{head_label(head)}: the baseline degrades by {d_base:+.3f} m{measured} at the final step, "
+            f"{head_label(head)} by {d_head:+.3f} m: it avoids {100 * (1 - d_head / d_base):.0f} % of the "
+            f"degradation{avoided}.")  # fmt: skip
+
+
+def bounds(iv: Interval) -> str:
+    return f"[{iv.low:+.3f}, {iv.high:+.3f}]" + (": contains 0" if iv.contains_zero else "")
 
 
 def physics_rows(refs: list[dict], columns: int, at: int = 1, repeat: bool = False) -> list[str]:

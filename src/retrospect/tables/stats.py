@@ -52,6 +52,18 @@ def paired_differences(pairs: list[tuple[Path, Path]], step: int = -1) -> np.nda
     return np.mean(diffs, axis=0)
 
 
+def change_of_differences(shifted: list[tuple[Path, Path]], reference: list[tuple[Path, Path]],
+                          step: int = -1) -> np.ndarray | None:  # fmt: skip
+    """Per scenario, the paired difference ``model - baseline`` of the ``shifted`` runs (e.g. out of distribution)
+    minus that of the ``reference`` runs (in distribution), all on the same scenarios: how the model's edge over its
+    baseline changes under the shift."""
+    a, b = paired_differences(shifted, step), paired_differences(reference, step)
+    if a is None or b is None:
+        return None
+    paired_differences([(shifted[0][0], reference[0][0])], step)  # PairingError unless both are on the same scenarios
+    return a - b
+
+
 @dataclass
 class Interval:
     mean: float
