@@ -87,8 +87,14 @@ def test_data_command_prints_counts_and_draws(trained, tmp_path):
                *TINY_SUMO)  # fmt: skip
     summary = json.loads(proc.stdout[: proc.stdout.rindex("}") + 1])
     assert summary["train"]["samples"] > 0 and summary["val"]["samples"] > 0
-    assert "discarded" in summary["train"]
+    assert "discarded" in summary["train"] and "agent_dropout" not in summary["val"]
     assert png.stat().st_size > 10_000
+    # with an OOD dropout, what it misses on the evaluated split: every non-target agent at p=1
+    proc = succeeded("retrospect.data", f"paths.cache_dir={tmp / 'cache'}", "data.agent_dropout=1.0",
+                     f"hydra.run.dir={tmp_path / 'ood'}", *TINY_SUMO)  # fmt: skip
+    dropout = json.loads(proc.stdout[: proc.stdout.rindex("}") + 1])["val"]["agent_dropout"]
+    assert dropout["p"] == 1.0 and dropout["rollouts"] == summary["val"]["samples"]
+    assert dropout["agents_missed"] == dropout["agents"] > 0 and "agent_dropout" not in summary["train"]
 
 
 def test_typo_fails_before_any_work(tmp_path):

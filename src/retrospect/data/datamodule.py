@@ -234,7 +234,8 @@ class RolloutDataModule(L.LightningDataModule):
         return self.agent_dropout.missed(samples[i] for i in range(len(samples)))
 
     def summary(self) -> dict:
-        """Counts per split: samples, discards by reason, mean agents and lane segments per step sample."""
+        """Counts per split: samples, discards by reason, mean agents and lane segments per step sample, and what an
+        OOD agent dropout of the evaluated split misses."""
         out = {}
         for split in self.splits():
             store = self.stores.get(split) or self.load_or_build(split)
@@ -249,4 +250,6 @@ class RolloutDataModule(L.LightningDataModule):
                 "build_seconds": store.manifest.get("build_seconds"),
                 "cache": str(store.directory),
             }
+            if split != "train" and self.agent_dropout.p > 0:  # the OOD shift of the evaluated split, counted
+                out[split]["agent_dropout"] = {**dataclasses.asdict(self.agent_dropout), **self.agents_missed(split)}
         return out
