@@ -1,0 +1,4 @@
+- data=sumo
+- ckpt_path='/work/persist/tables/full/budget/epochs=001,head=ret_c,seed=0/checkpoints/epoch017.ckpt'
+- eval.blank_buffer=true
+- seed=0
