@@ -174,11 +174,17 @@ def test_interrupted_two_stage_run_resumes_bit_for_bit_without_the_baseline(mode
 def test_resumed_run_keeps_its_validation_curve(trained, tmp_path):
     """Lightning's CSVLogger deletes metrics.csv when it starts: the resumed run must still have every epoch's
     validation row, equal to the uninterrupted run's (the tables' convergence curves are read from it)."""
-    from retrospect.tables.runner import validation_curve
+    from retrospect.tables.plan import Job
+    from retrospect.tables.runner import progress, validation_curve
 
     csv_log = [*MODELS["gru"], "logger=csv"]
     trained(tmp_path / "full", *csv_log)
     trained(tmp_path / "resumed", *csv_log, interrupt=(1, 1))
+    # what `stage=status` says of it: how far it got (the tables' job of that run directory)
+    job = Job("train", tmp_path.name, "resumed")
+    val = validation_curve(tmp_path / "full")["val/minADE"][0]
+    assert progress(job, tmp_path.parent) == f"resumes after epoch 1, val/minADE {val:.3f}"
+    assert progress(Job("eval", tmp_path.name, "resumed"), tmp_path.parent) == ""
     trained(tmp_path / "resumed", *csv_log, "ckpt_path=last")
     assert (tmp_path / "resumed" / "csv" / "metrics.0.csv").is_file()  # the part before the interruption, kept
     full, resumed = validation_curve(tmp_path / "full"), validation_curve(tmp_path / "resumed")

@@ -146,6 +146,10 @@ def test_status_says_what_is_done_what_runs_next_and_what_waits():
     assert lines == ["converge, seed 0: 1/1 done", "converge, seed 1: 0/1 done; to run: seed=1",
                      "main, seed 0: 1/2 done; to run: head=ret_s,seed=0", "main, seed 1: waits for converge seed 1",
                      "blank, seed 0: waits for main seed 0", "blank, seed 1: waits for main seed 1"]  # fmt: skip
+    # an interrupted job says how far it got (runner.progress: from its CSV log)
+    lines = status(sweeps, [0, 1], jobs_of(names), is_done=lambda j: f"{j.into}/{j.name}" in finished,
+                   progress=lambda j: "resumes after epoch 3, val/minADE 1.234" if j.name == "seed=1" else "")  # fmt: skip
+    assert "converge, seed 1: 0/1 done; to run: seed=1 [resumes after epoch 3, val/minADE 1.234]" in lines
 
 
 def test_units_on_record_are_skipped_unless_a_unit_that_depends_on_them_still_runs():

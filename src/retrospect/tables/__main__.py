@@ -21,7 +21,7 @@ from retrospect.config.schema import project_root, register_configs
 from retrospect.tables.collect import collect_tables
 from retrospect.tables.job_server import JobServer
 from retrospect.tables.plan import Job, PlanError, Runs, plan_sweep, run_again, run_seed
-from retrospect.tables.runner import on_record, publish, run_job
+from retrospect.tables.runner import on_record, progress, publish, run_job
 from retrospect.tables.schedule import run_sweeps, status
 
 log = logging.getLogger("retrospect.tables")
@@ -73,7 +73,8 @@ def main(cfg: DictConfig) -> None:
                         f"({list(cfg.sweeps)})")  # fmt: skip
     sweeps = sweeps_of(cfg)
     if cfg.stage == "status":  # what is done and what waits, nothing runs
-        print("\n".join(status(sweeps, **planner(cfg, sweeps, out_dir, results_dir), is_done=lambda job: job.finished(out_dir))))
+        print("\n".join(status(sweeps, **planner(cfg, sweeps, out_dir, results_dir), is_done=lambda job: job.finished(out_dir),
+                               progress=lambda job: progress(job, out_dir))))  # fmt: skip
     if cfg.stage in ("run", "all"):
         run_experiments(cfg, sweeps, out_dir, results_dir)
     if cfg.stage in ("collect", "all"):

@@ -84,6 +84,16 @@ def validation_curve(run_dir: Path) -> pd.DataFrame | None:
     return val.drop(columns="step").reset_index(drop=True)
 
 
+def progress(job: Job, out_dir: Path) -> str:
+    """How far a training that is still to run got before it was interrupted (its CSV log): "" if it has not
+    started a validated epoch."""
+    curve = validation_curve(job.run_dir(out_dir)) if job.kind == "train" else None
+    if curve is None or curve.empty:
+        return ""
+    last = curve.iloc[-1]
+    return f"resumes after epoch {int(last['epoch']) + 1}, val/minADE {last['val/minADE']:.3f}"
+
+
 def fingerprint(results_dir: Path, key: str) -> str | None:
     """What identifies the published run ``key``: a hash of its numbers (a run made anew under the same name differs)."""
     metrics = results_dir / key / "metrics.json"

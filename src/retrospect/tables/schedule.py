@@ -152,14 +152,17 @@ def status(sweeps: dict[str, dict], seeds: list[int], plan: Callable[[str, int],
            is_done: Callable[[Job], bool], seeds_on_disk: Callable[[str], set[int]] = lambda sweep: set(),
            plan_record: Callable[[str, int], list[Job]] = nothing_on_record,
            on_record: Callable[[Job], bool] = lambda job: False,
-           run_again: Callable[[Job, int | None], Job] = mark_again) -> list[str]:  # fmt: skip
-    """Per unit, one line: its finished and total jobs, or what it waits for; nothing runs (``stage=status``)."""
+           run_again: Callable[[Job, int | None], Job] = mark_again,
+           progress: Callable[[Job], str] = lambda job: "") -> list[str]:  # fmt: skip
+    """Per unit, one line: its finished and total jobs, or what it waits for, and how far an interrupted job got;
+    nothing runs (``stage=status``)."""
 
     def why(job: Job) -> str:
+        got = f" [{p}]" if (p := progress(job)) else ""
         if job.again:
             far = settlement.needs.get(job.key)
-            return " (on record; again, for the runs that read it" + (f": up to epoch {far} at most)" if far else ")")
-        return " (on record, stale: its source is made anew)" if on_record(job) else ""
+            return " (on record; again, for the runs that read it" + (f": up to epoch {far} at most)" if far else ")") + got
+        return (" (on record, stale: its source is made anew)" if on_record(job) else "") + got
 
     graph, lines = units(sweeps, seeds, seeds_on_disk), []
     settlement = settled(graph, plan_record, on_record)
