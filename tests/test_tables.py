@@ -12,7 +12,14 @@ import pytest
 
 from retrospect.tables.collect import collect_tables
 from retrospect.tables.plan import Job, PlanError, Runs, expand_grid, plan_sweep, run_again
-from retrospect.tables.stats import NonFiniteError, PairingError, bootstrap_interval, mean_std, paired_differences
+from retrospect.tables.stats import (
+    NonFiniteError,
+    PairingError,
+    bootstrap_interval,
+    change_of_differences,
+    mean_std,
+    paired_differences,
+)
 
 IDS = np.array([f"sumo/val/{i:03d}" for i in range(200)])
 
@@ -233,6 +240,12 @@ def test_bootstrap_interval_and_pairing(tmp_path):
     np.savez(b / "per_scenario.npz", source_ids=IDS[::-1], minADE=scenario_errors(1.0, 0).astype(np.float32))
     with pytest.raises(PairingError, match="different scenarios"):
         paired_differences([(a, b)])
+    # a shifted pair and a reference pair, each paired in itself, on different scenarios from each other
+    c = write_run(tmp_path, "x", "c", "none", [1, 1, 1], per_scenario=scenario_errors(1.0, 0))
+    np.savez(c / "per_scenario.npz", source_ids=IDS[::-1], minADE=scenario_errors(1.0, 0).astype(np.float32))
+    assert change_of_differences([(a, a)], [(a, a)]) == pytest.approx(np.zeros(len(IDS)))
+    with pytest.raises(PairingError, match="different scenarios"):
+        change_of_differences([(a, a)], [(c, b)])
     # a NaN in a run's per-scenario errors is a broken evaluation: named, not dropped from the interval
     broken = scenario_errors(1.0, 0)
     broken[[3, 7], -1] = np.nan

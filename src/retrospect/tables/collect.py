@@ -83,8 +83,12 @@ def difference_interval(runs: list[dict], base: list[dict]) -> Interval | None:
     return None if diff is None else bootstrap_interval(diff)
 
 
+def bounds(iv: Interval) -> str:
+    return f"[{iv.low:+.3f}, {iv.high:+.3f}]" + (" (contains 0)" if iv.contains_zero else "")
+
+
 def interval_text(iv: Interval) -> str:
-    return f"{iv.mean:+.3f} [{iv.low:+.3f}, {iv.high:+.3f}]" + (" (contains 0)" if iv.contains_zero else "")
+    return f"{iv.mean:+.3f} {bounds(iv)}"
 
 
 def difference_cell(runs: list[dict], base: list[dict]) -> str:
@@ -164,10 +168,6 @@ def recovery_note(head: str, runs: list[dict], base: list[dict], reference: list
     return (f"\n{head_label(head)}: the baseline degrades by {d_base:+.3f} m{measured} at the final step, "
             f"{head_label(head)} by {d_head:+.3f} m: it avoids {100 * (1 - d_head / d_base):.0f} % of the "
             f"degradation{avoided}.")  # fmt: skip
-
-
-def bounds(iv: Interval) -> str:
-    return f"[{iv.low:+.3f}, {iv.high:+.3f}]" + (": contains 0" if iv.contains_zero else "")
 
 
 def physics_rows(refs: list[dict], columns: int, at: int = 1, repeat: bool = False) -> list[str]:

@@ -60,7 +60,10 @@ def change_of_differences(shifted: list[tuple[Path, Path]], reference: list[tupl
     a, b = paired_differences(shifted, step), paired_differences(reference, step)
     if a is None or b is None:
         return None
-    paired_differences([(shifted[0][0], reference[0][0])], step)  # PairingError unless both are on the same scenarios
+    one, two = shifted[0][0], reference[0][0]
+    if not np.array_equal(load_per_scenario(one)[0], load_per_scenario(two)[0]):
+        raise PairingError(f"{one} and {two} were evaluated on different scenarios; compare a shift on the same data "
+                           "and split")  # fmt: skip
     return a - b
 
 
