@@ -9,6 +9,8 @@
 #   from_epoch: N    with of: every job starts from the predictor after N epochs (frozen or warm start: the experiment says)
 #   seeds: all       every seed of the profile (default: its first seed only)
 #   threads: N       torch threads per training job (default 1): fixed here, since a CPU training's numbers depend on it
+#   drivers: [data overrides]  the hidden driver of each validation target (SUMO), written by the data command into
+#                    the sweep's results: a budget table is followed by what its gain follows among the driver traits
 #   table: main | curve | budget | buffer | physics; title; baseline_from: sweeps whose head=none runs a table
 #   without its own baseline compares with; reference: the in-distribution sweeps of an OOD table
 # The profile (conf/profile/) picks the experiments, seeds and budgets; runs go to out_dir (not tracked), their
@@ -53,6 +55,7 @@ sweeps:
     rungs: [1, 2, 4, 8]
     baseline_from: [converge, main]
     table: budget
+    drivers: ["data=sumo"]  # what the gain follows: the validation targets' hidden drivers (tables/drivers.py)
     title: "The retrospection gain against the base predictor's training budget (SUMO, seed 0)"
   blank_budget:
     eval: ["eval.blank_buffer=true"]

@@ -287,7 +287,7 @@ def test_sumo_reader_history_ignores_later_rows(tmp_path):
             f.loc[after, "vehicle_y"] += SHIFT[1]
         path = tmp_path / "fcd.parquet"
         f.to_parquet(path)
-        rec, _ = read_fcd(path, dt, 0.0, n * dt, {"car": (4.0, 1.8)}, LaneMap.empty(), "t")
+        rec, _, _ = read_fcd(path, dt, 0.0, n * dt, {"car": (4.0, 1.8)}, LaneMap.empty(), "t")
         return by_id(cut_rollouts(rec, spec, DiscardCounter(), hop=3, targets=[0]))
 
     def cut_of(sample: RolloutSample, step: int) -> float:

@@ -182,7 +182,7 @@ def test_read_fcd_converts_angles_centres_and_splits_gaps(tmp_path):
     df = pd.DataFrame(rows, columns=["timestep_time", "vehicle_id", "vehicle_x", "vehicle_y", "vehicle_angle",
                                      "vehicle_type", "vehicle_speed"])  # fmt: skip
     df.to_parquet(tmp_path / "fcd.parquet")
-    rec, splits = read_fcd(tmp_path / "fcd.parquet", 0.5, 0.0, 3.0, {"car": (4.0, 1.8)}, LaneMap.empty(), "t")
+    rec, splits, _ = read_fcd(tmp_path / "fcd.parquet", 0.5, 0.0, 3.0, {"car": (4.0, 1.8)}, LaneMap.empty(), "t")
     rec.validate()
     assert splits == 2
     assert rec.agent_ids == [

@@ -12,7 +12,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+import pandas as pd
 import pytest
+from scipy.stats import spearmanr
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -48,6 +51,15 @@ def test_smoke_profile_writes_every_table_and_figure(tmp_path):
     assert set(figures) == {"converge_curve.png", "main_per_step.png", "blank_per_step.png", "budget.png",
                             "blank_budget.png", "buffer.png", "ood_per_step.png"}  # fmt: skip
     assert min(figures.values()) > 5000
+
+    # the budget sweep's hidden drivers (the data command, from the data its runs saw) and what the gain follows
+    drivers = pd.read_csv(results / "budget" / "drivers.csv", index_col="source_id")
+    with np.load(results / "budget" / "epochs=001,head=none,seed=0" / "per_scenario.npz") as rung:
+        ids, final = rung["source_ids"], rung["minADE"][:, -1]
+    assert set(ids) <= set(drivers.index) and drivers["speed_factor"].between(0.7, 1.3).all()
+    rho = spearmanr(drivers.loc[ids, "speed_factor"], final).statistic
+    row = next(ln for ln in text.split("### What the gain follows")[1].splitlines() if "| baseline error |" in ln)
+    assert row.split(" | ")[3].strip("*").startswith(f"{rho:+.2f}"), row
 
     # a rerun finds every job on record and runs nothing
     stamps = {p: p.stat().st_mtime_ns for p in (tmp_path / "out").glob("*/*/metrics.json")}

@@ -136,6 +136,7 @@ class DataCliConfig:
     plot: Optional[str] = None
     plot_index: int = ranged(0, ge=0)
     rebuild: bool = False
+    drivers: Optional[str] = None
     paths: PathsConfig = field(default_factory=PathsConfig)
     data: Any = MISSING
 

@@ -21,7 +21,7 @@ from retrospect.config.schema import project_root, register_configs
 from retrospect.tables.collect import collect_tables
 from retrospect.tables.job_server import JobServer
 from retrospect.tables.plan import Job, PlanError, Runs, plan_sweep, run_again, run_seed
-from retrospect.tables.runner import on_record, progress, publish, run_job
+from retrospect.tables.runner import on_record, progress, publish, run_job, write_drivers
 from retrospect.tables.schedule import run_sweeps, status
 
 log = logging.getLogger("retrospect.tables")
@@ -57,6 +57,10 @@ def run_experiments(cfg: DictConfig, sweeps: dict, out_dir: Path, results_dir: P
             publish(run_dir, out_dir, results_dir, keep_record=job.again, source=job.source)
 
     server = JobServer(Path(project_root()))  # the jobs start as forks of one process that has imported them
+    for name, spec in sweeps.items():  # a sweep's hidden drivers (tables/drivers.py): a minute of SUMO, first
+        if spec.get("drivers") is not None:
+            into = spec.get("into") or name
+            write_drivers(spec["drivers"], list(cfg.profile.common), results_dir / into, out_dir / into, server)
     run_sweeps(sweeps, **planner(cfg, sweeps, out_dir, results_dir), run_job=lambda job: run_job(job, out_dir, server),
                publish=publish_job, cores=cfg.cores)
 

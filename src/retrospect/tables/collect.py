@@ -3,7 +3,8 @@
 Table kinds (the ``table`` key of a sweep in conf/tables.yaml): ``main`` (models × seeds: mean ± std, the
 difference to the baseline with a paired bootstrap 95 % interval, per-step curves; OOD tables also give the share
 of the baseline's degradation each head avoids), ``curve`` (a baseline's validation curve until it stopped),
-``budget`` (the gain against the predictor's training epochs), ``buffer`` (the buffer-length ablation) and
+``budget`` (the gain against the predictor's training epochs; with ``drivers``, followed by what the gain follows
+among the validation targets' hidden driver traits, tables/drivers.py), ``buffer`` (the buffer-length ablation) and
 ``physics`` (references drawn into every table of their data set).
 """
 
@@ -18,6 +19,7 @@ from omegaconf import OmegaConf
 
 from retrospect import heads
 from retrospect.tables import figures
+from retrospect.tables.drivers import DRIVERS_FILE, drivers_table
 from retrospect.tables.stats import Interval, bootstrap_interval, change_of_differences, mean_std, paired_differences
 
 
@@ -305,6 +307,11 @@ def collect_tables(results_dir: Path, sweeps: dict | None = None, caption: str =
             else:
                 parts.append(budget_table(title, shown, _refs(physics, recs)))
             figures.plot_budget(shown, _refs(physics, recs), fig_dir / f"{d}.png", title, hidden)
+            if spec.get("drivers") is not None:
+                path = results_dir / d / DRIVERS_FILE
+                command = "python -m retrospect.data " + " ".join([*spec["drivers"], f"drivers={path}"])
+                parts.append(drivers_table(f"What the gain follows: each validation target's hidden driver ({d}, seed 0)",
+                                           shown, path, command))  # fmt: skip
         elif kind == "buffer":
             full = recs + [r for r in borrowed if r["head"] != "none" and r["B"] not in {x["B"] for x in recs}]
             parts.append(buffer_table(title, full, _refs(physics, recs)))

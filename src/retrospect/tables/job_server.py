@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 
 #: What the tables' forkserver imports once: the commands of their jobs.
-COMMANDS = ("retrospect.train", "retrospect.eval")
+COMMANDS = ("retrospect.train", "retrospect.eval", "retrospect.data")
 
 
 def entry_module(command: str) -> str:

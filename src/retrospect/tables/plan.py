@@ -12,6 +12,8 @@ A sweep is a mapping (``conf/tables.yaml`` documents the keys):
 * ``from_epoch: N`` (with ``of``): every job starts from that run's checkpoint after N epochs (its ladder, written
   while it trains, so the run need not have finished) as ``system.predictor_checkpoint``; the experiment decides
   whether that predictor stays frozen or warm-starts training;
+* ``drivers: [data overrides]``: the data command writes the hidden driver of each validation target of that data
+  into the sweep's results (tables/drivers.py), and its table shows what the gain follows;
 * ``seeds: all`` runs every seed of the profile (default: the first only); ``into``: the directory (default: name);
 * ``threads: N``: the torch threads of each of its training jobs (default 1). Fixed by the plan, not by the machine,
   because the numbers of a CPU training depend on it (reductions split per thread): a rerun gives the record's numbers.
@@ -37,7 +39,7 @@ from retrospect.errors import RetrospectError
 PARTIAL_METRICS = "metrics.partial.json"
 
 SWEEP_KEYS = {"train", "eval", "of", "heads_only", "rungs", "from_epoch", "seeds", "threads", "into", "table", "title",
-              "baseline_from", "reference"}  # fmt: skip
+              "baseline_from", "reference", "drivers"}  # fmt: skip
 
 
 class PlanError(RetrospectError, KeyError):

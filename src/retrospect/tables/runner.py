@@ -22,6 +22,7 @@ from pathlib import Path
 import pandas as pd
 
 from retrospect.config.schema import project_root
+from retrospect.tables.drivers import DRIVERS_FILE, drivers_arguments
 from retrospect.tables.job_server import JobServer
 from retrospect.tables.plan import PARTIAL_METRICS, Job
 from retrospect.utils.csv_log import read_csv_log
@@ -64,6 +65,22 @@ def run_job(job: Job, out_dir: Path, server: JobServer | None = None) -> Path:
         (run_dir / "metrics.json").replace(run_dir / PARTIAL_METRICS)
         log.info("%s/%s made again as far as its readers need; its metrics are in %s", job.into, job.name, PARTIAL_METRICS)
     return run_dir
+
+
+def write_drivers(overrides: list[str], common: list[str], results: Path, logs: Path, server: JobServer) -> Path:
+    """A sweep's drivers file (tables/drivers.py) in its results directory, written by the data command unless it is
+    there already; the command's output goes to ``<logs>/<sweep>_drivers.log``."""
+    path = results / DRIVERS_FILE
+    if path.is_file():
+        log.info("on record: %s", path)
+        return path
+    args = [*drivers_arguments(overrides, common, path), f"hydra.run.dir='{logs / (results.name + '_drivers')}'"]
+    log.info("data %s: %s", results.name, " ".join([sys.executable, "-m", "retrospect.data", *args]))
+    logs.mkdir(parents=True, exist_ok=True)
+    log_path = logs / f"{results.name}_drivers.log"
+    if server.run("retrospect.data", args, log_path, threads=1) != 0:
+        raise RuntimeError(f"the drivers of {results.name} were not written; see {log_path}")
+    return path
 
 
 def validation_curve(run_dir: Path) -> pd.DataFrame | None:

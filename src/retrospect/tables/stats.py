@@ -87,3 +87,28 @@ def bootstrap_interval(diff: np.ndarray, level: float = 0.95, resamples: int = 2
     means = diff[idx].mean(axis=1)
     tail = (1 - level) / 2
     return Interval(float(diff.mean()), float(np.quantile(means, tail)), float(np.quantile(means, 1 - tail)))
+
+
+def rank_correlation_interval(x: np.ndarray, y: np.ndarray, level: float = 0.95, resamples: int = 2000,
+                              seed: int = 0) -> Interval:  # fmt: skip
+    """Spearman's rank correlation of paired values with a percentile bootstrap interval (pairs resampled, their
+    ranks kept: the correlation of each resample is Pearson's of the ranks it drew); NaN where one side is constant."""
+    from scipy.stats import rankdata
+
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    if len(x) != len(y) or len(x) < 3:
+        raise PairingError(f"a rank correlation needs at least 3 pairs of equal length, got {len(x)} and {len(y)}")
+    if not (np.isfinite(x).all() and np.isfinite(y).all()):
+        raise NonFiniteError(f"{int((~np.isfinite(x)).sum() + (~np.isfinite(y)).sum())} values of a rank correlation "
+                             "are not finite")  # fmt: skip
+    rx, ry = rankdata(x), rankdata(y)
+    idx = np.random.default_rng(seed).integers(0, len(x), size=(resamples, len(x)))
+    a, b = rx[idx], ry[idx]
+    a, b = a - a.mean(axis=1, keepdims=True), b - b.mean(axis=1, keepdims=True)
+    if rx.min() == rx.max() or ry.min() == ry.max():  # a constant has no rank correlation
+        return Interval(float("nan"), float("nan"), float("nan"))
+    with np.errstate(invalid="ignore", divide="ignore"):  # a resample of constant ranks has no correlation
+        rhos = (a * b).sum(axis=1) / np.sqrt((a * a).sum(axis=1) * (b * b).sum(axis=1))
+    tail = (1 - level) / 2
+    rho = float(np.corrcoef(rx, ry)[0, 1])
+    return Interval(rho, float(np.nanquantile(rhos, tail)), float(np.nanquantile(rhos, 1 - tail)))

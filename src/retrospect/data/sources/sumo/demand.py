@@ -1,11 +1,9 @@
 """Traffic demand: a distribution of heterogeneous drivers and random trips through the network.
 
-Each network gets its own ``vTypeDistribution`` of driver types whose traits (desired speed factor,
-acceleration,
-deceleration, time headway, imperfection, lane-change eagerness) are never shown to the model. They persist
-for a
-vehicle's whole trip, which is exactly the systematic error retrospection is meant to pick up from past
-mistakes.
+Each network gets its own ``vTypeDistribution`` of driver types whose traits (desired speed factor, acceleration,
+deceleration, time headway, imperfection, lane-change eagerness) are never shown to the model. They persist for a
+vehicle's whole trip: the systematic error retrospection was meant to pick up from past mistakes. Whether it does is
+measured by ``tables/drivers.py`` (on a trained predictor it hardly does: README, "What the gain follows").
 """
 
 from __future__ import annotations

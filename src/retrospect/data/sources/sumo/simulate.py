@@ -207,6 +207,15 @@ def _fcd_frame(path: Path):
     return df.loc[df["id"].notna(), list(FCD_COLUMNS)]
 
 
+#: Between a vehicle's id and the number of a later piece of its track in an agent id (``id#1``).
+PIECE = "#"
+
+
+def vehicle_of(agent_id: str) -> str:
+    """The SUMO vehicle an agent of a recording is (a piece of)."""
+    return agent_id.split(PIECE, 1)[0]
+
+
 def read_fcd(
     path: Path,
     dt: float,
@@ -216,18 +225,14 @@ def read_fcd(
     lanes: LaneMap,
     source_id: str,
     max_speed: float = 60.0,
-) -> tuple[Recording, int]:
+) -> tuple[Recording, int, list[str]]:
     """fcd parquet -> Recording on the grid ``begin + k * dt`` (k < (end - begin) / dt).
 
-    SUMO reports the front bumper and an angle in degrees clockwise from north; the recording holds the
-    vehicle
-    centre (front minus half the length along the heading) and yaw = radians(90 - angle), counter-clockwise
-    from +x.
-    A vehicle's rows are split into separate agents (``id#1``, ``id#2``...) wherever it is missing for a step
-    or
-    jumps further than ``max_speed * dt`` per step, so no track ever contains a jump. Returns the recording
-    and
-    the number of such splits.
+    SUMO reports the front bumper and an angle in degrees clockwise from north; the recording holds the vehicle
+    centre (front minus half the length along the heading) and yaw = radians(90 - angle), counter-clockwise from +x.
+    A vehicle's rows are split into separate agents (``id#1``, ``id#2``...) wherever it is missing for a step or
+    jumps further than ``max_speed * dt`` per step, so no track ever contains a jump. Returns the recording,
+    the number of such splits, and each agent's vType (its hidden driver, in the recording's agent order).
     """
     df = _fcd_frame(path)
     num_steps = int(round((end - begin) / dt))
@@ -279,7 +284,7 @@ def read_fcd(
     np.minimum.at(first_k, segment, k)
     agent_names = np.empty(n_agents, dtype=object)
     agent_names[segment[starts]] = [
-        f"{v}#{p}" if p else str(v) for v, p in zip(vid[starts], piece[starts], strict=True)
+        f"{v}{PIECE}{p}" if p else str(v) for v, p in zip(vid[starts], piece[starts], strict=True)
     ]
     agent_type = np.empty(n_agents, dtype=object)
     agent_type[segment[starts]] = vtype[starts]
@@ -309,7 +314,7 @@ def read_fcd(
         agent_ids=[str(agent_names[i]) for i in rank],
         lanes=lanes,
     )
-    return recording, int(split.sum())
+    return recording, int(split.sum()), [str(agent_type[i]) for i in rank]
 
 
 _TURN = {"l": 1.0, "L": 1.0, "r": -1.0, "R": -1.0, "s": 0.0}

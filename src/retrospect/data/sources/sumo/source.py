@@ -14,9 +14,10 @@ import tempfile
 import time
 import typing
 from collections import Counter
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
-from typing import Any, Iterator, List, Optional, TypeVar
+from typing import TYPE_CHECKING, Any, Callable, Iterator, List, Optional, TypeVar
 
 import numpy as np
 from omegaconf import MISSING
@@ -42,8 +43,12 @@ from retrospect.data.sources.sumo.simulate import (
     read_fcd,
     read_lanes,
     run_sumo,
+    vehicle_of,
 )
 from retrospect.errors import DataSourceError, NoScenariosError
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 log = logging.getLogger(__name__)
 S = TypeVar("S")
@@ -207,14 +212,16 @@ def _simulate_in(job: NetworkJob, workdir: Path) -> tuple[Recording, dict]:
     )
     lanes = read_lanes(net)
     sizes = {t.id: (t.length, t.width) for t in types}
-    recording, splits = read_fcd(
+    recording, splits, agent_types = read_fcd(
         fcd, job.dt, job.warmup, end, sizes, lanes, f"sumo/{job.split}/{job.index:03d}", job.max_speed
     )
     recording.validate()
+    by_id = {t.id: t for t in types}
     stats = {
+        "drivers": dict(zip(recording.agent_ids, (by_id[t] for t in agent_types), strict=True)),
         "network": asdict(spec),
         "insertion_density": density,
-        "vehicles": len({a.split("#")[0] for a in recording.agent_ids}),
+        "vehicles": len({vehicle_of(a) for a in recording.agent_ids}),
         "agents": recording.num_agents,
         "track_splits": splits,
         "lanes": len(lanes),
@@ -236,6 +243,20 @@ def _run_job(args: tuple[NetworkJob, RolloutSpec, Optional[int], float]) -> Netw
     samples = list(cut_rollouts(recording, spec, discards, hop=hop, min_target_displacement=min_disp))
     stats["cut_s"] = time.perf_counter() - t0
     return NetworkResult(samples, discards, stats)
+
+
+@contextmanager
+def _in_order(workers: int, jobs: int) -> Iterator[Callable]:
+    """``map`` over networks, in job order: in ``min(workers, jobs)`` processes where that is more than one."""
+    workers = min(workers, jobs)
+    if workers <= 1:
+        yield map
+        return
+    pool = _pool_context().Pool(workers)
+    try:
+        yield pool.imap
+    finally:
+        pool.terminate()
 
 
 def _pool_context():
@@ -349,6 +370,25 @@ class SumoSource:
         """The full recording of network ``index`` of ``split`` (for inspection and plots)."""
         return simulate_network(self.job(split, index, seed))[0]
 
+    def hidden_drivers(self, split: str, seed: int) -> pd.DataFrame:
+        """The hidden driver of every agent of ``split``, which the model never sees: one row per agent, indexed by
+        its scenario id (``sumo/<split>/<network>/<agent>``, a sample's ``source_id`` before ``@``), with its
+        recording, vehicle (an agent may be a piece of a vehicle's track), vType, car-following model and traits.
+        SUMO draws a vehicle's type as it inserts it, so the networks are simulated again (same seeds: the same
+        tracks as the cache's)."""
+        import pandas as pd  # heavy import, only where the drivers are asked for
+
+        n = self.num_networks.get(split)
+        if n is None:
+            raise DataSourceError(f"SUMO source has splits {self.splits}, not {split!r}")
+        rows = []
+        with _in_order(self.num_workers, n) as imap:
+            for recording, stats in imap(simulate_network, [self.job(split, i, seed) for i in range(n)]):
+                for agent, driver in stats["drivers"].items():
+                    rows.append({"agent": f"{recording.source_id}/{agent}", "recording": recording.source_id,
+                                 "vehicle": f"{recording.source_id}/{vehicle_of(agent)}", **asdict(driver)})
+        return pd.DataFrame(rows).rename(columns={"id": "driver"}).set_index("agent")
+
     def rollouts(
         self, split: str, spec: RolloutSpec, discards: DiscardCounter, seed: int
     ) -> Iterator[RolloutSample]:
@@ -368,25 +408,21 @@ class SumoSource:
         total, counts, t0 = 0, DiscardCounter(), time.perf_counter()
         agents, lanes = [], []
         bar = tqdm(total=n, desc=f"SUMO {split}", unit="net", disable=None if self.progress else True)
-        workers = min(self.num_workers, n)
-        pool = _pool_context().Pool(workers) if workers > 1 else None
         try:
-            results = pool.imap(_run_job, jobs) if pool is not None else map(_run_job, jobs)
-            for result in results:  # imap keeps job order: deterministic output whatever finishes first
-                counts.update(result.discards)
-                self.stats["networks"] += 1
-                self.stats["track_splits"] += int(result.stats["track_splits"])
-                for sample in result.samples:
-                    agents.append(sample.num_agents)
-                    lanes.append(float((sample.step_segments >= 0).sum(1).mean()))
-                    total += 1
-                    yield sample
-                bar.update(1)
-                bar.set_postfix(samples=total)
+            with _in_order(self.num_workers, n) as imap:
+                for result in imap(_run_job, jobs):  # in job order: deterministic output whatever finishes first
+                    counts.update(result.discards)
+                    self.stats["networks"] += 1
+                    self.stats["track_splits"] += int(result.stats["track_splits"])
+                    for sample in result.samples:
+                        agents.append(sample.num_agents)
+                        lanes.append(float((sample.step_segments >= 0).sum(1).mean()))
+                        total += 1
+                        yield sample
+                    bar.update(1)
+                    bar.set_postfix(samples=total)
         finally:
             bar.close()
-            if pool is not None:
-                pool.terminate()
             discards.update(counts)
         if total == 0:
             raise NoScenariosError(

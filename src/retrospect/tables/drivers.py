@@ -1,0 +1,136 @@
+"""What the retrospection gain follows: the hidden driver of each SUMO validation target.
+
+SUMO's drivers differ in traits the model never sees (speed factor, headway, acceleration, imperfection: the vType
+of ``data/sources/sumo/demand.py``), and they persist over a vehicle's trip: the systematic error the error buffer is
+meant to pick up. Two tests of that premise on every rung of the budget ladder, per validation scenario, from the
+runs' ``per_scenario.npz`` and the drivers file the data command writes (``python -m retrospect.data data=sumo
+drivers=<file>``: one row per validation sample):
+
+* Spearman's rho of a trait with the baseline's final-step minADE and with each head's gain (baseline minus head);
+* **the same driver again**: rho of the gains of one vehicle's first two windows (``data.source.hop`` steps apart),
+  against pairs of windows of two different vehicles of the same network (the control). A correction of the
+  driver's own habits repeats in the driver's next window; one of the situation does not.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from retrospect.errors import RetrospectError
+from retrospect.tables import figures
+from retrospect.tables.stats import Interval, load_per_scenario, rank_correlation_interval
+
+#: The file under a sweep's results directory (``<results_dir>/<into>/``) that holds its data's hidden drivers.
+DRIVERS_FILE = "drivers.csv"
+
+#: The traits correlated, with their column titles.
+TRAITS = {"speed_factor": "speed factor", "tau": "headway τ", "accel": "acceleration", "decel": "deceleration",
+          "sigma": "imperfection σ"}  # fmt: skip
+
+
+def drivers_arguments(overrides: list[str], common: list[str], path: Path) -> list[str]:
+    """The data command's arguments that write a sweep's drivers file: the data options among the profile's common
+    overrides (the same data the runs saw), then the sweep's ``drivers`` overrides."""
+    return [*(o for o in common if o.startswith("data.")), *overrides, f"drivers={path}"]
+
+
+class DriversFileError(RetrospectError, KeyError):
+    """The drivers file lacks columns or scenarios of the runs it is read with."""
+
+
+def read_drivers(path: Path) -> pd.DataFrame:
+    """The drivers file, indexed by sample id; its columns checked."""
+    table = pd.read_csv(path, index_col="source_id")
+    missing = sorted({*TRAITS, "vehicle", "recording"} - set(table.columns))
+    if missing:
+        raise DriversFileError(f"{path} lacks the columns {missing}; write it again with `python -m retrospect.data "
+                               "data=<its data> drivers=<file>`")  # fmt: skip
+    return table
+
+
+def final_step(run_dir: Path) -> pd.Series | None:
+    """Final-step minADE per scenario of a run, or None when it has no per_scenario.npz."""
+    loaded = load_per_scenario(run_dir)
+    return None if loaded is None else pd.Series(loaded[1][:, -1].astype(float), index=loaded[0])
+
+
+def window_pairs(drivers: pd.DataFrame, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Sample ids of each vehicle's first two windows (``first``, ``again``), and for each pair the second window of
+    another vehicle of the same recording (``other``: a random derangement within the recording; pairs alone in
+    their recording are left out of all three)."""
+    start = drivers.index.str.rsplit("@", n=1).str[1].astype(int)
+    ordered = drivers.assign(start=start).sort_values(["vehicle", "start"])
+    windows = ordered.groupby("vehicle", sort=True)
+    two = [(g.index[0], g.index[1], g["recording"].iloc[0]) for _, g in windows if len(g) >= 2]
+    by_recording: dict[str, list[tuple[str, str]]] = defaultdict(list)
+    for first, again, recording in two:
+        by_recording[recording].append((first, again))
+    rng = np.random.default_rng(seed)
+    rows = []
+    for recording in sorted(by_recording):
+        pairs = by_recording[recording]
+        if len(pairs) < 2:
+            continue
+        order = rng.permutation(len(pairs))
+        partner = {order[i]: order[(i + 1) % len(pairs)] for i in range(len(pairs))}  # a cycle: never itself
+        rows += [(first, again, pairs[partner[i]][1]) for i, (first, again) in enumerate(pairs)]
+    first, again, other = (np.array(c, dtype=object) for c in zip(*rows, strict=True)) if rows else ([], [], [])
+    return first, again, other
+
+
+def _cell(iv: Interval) -> str:
+    if np.isnan(iv.mean):  # a constant trait (one driver type) or constant values
+        return "-"
+    mark = "" if iv.contains_zero else "**"
+    return f"{mark}{iv.mean:+.2f}{mark} [{iv.low:+.2f}, {iv.high:+.2f}]"
+
+
+def drivers_table(title: str, recs: list[dict], drivers_path: Path, data_command: str) -> str:
+    """Rows: per rung of the ladder (``predictor_epochs``), the baseline's error and each head's gain; columns: their
+    rank correlation with each trait, and between one driver's two windows against two drivers' (95 % intervals)."""
+    lines = [f"### {title}", ""]
+    if not drivers_path.is_file():
+        return "\n".join(lines + [f"(Not written: {drivers_path} is missing; `{data_command}` writes it.)", ""])
+    drivers = read_drivers(drivers_path)
+    first, again, other = window_pairs(drivers)
+    columns = ["predictor epochs", "per scenario", "mean (m)", *(f"ρ {t}" for t in TRAITS.values()),
+               "ρ same driver, next window", "ρ another driver"]  # fmt: skip
+    lines += ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    runs_at: dict[int, dict[str, dict]] = defaultdict(dict)
+    for r in recs:
+        if r.get("predictor_epochs"):
+            runs_at[int(r["predictor_epochs"])].setdefault(r["head"], r)
+    scenarios = pairs = 0
+    for epochs in sorted(runs_at):
+        base = final_step(Path(runs_at[epochs]["none"]["run_dir"])) if "none" in runs_at[epochs] else None
+        if base is None:
+            continue
+        unknown = base.index.difference(drivers.index)
+        if len(unknown):
+            raise DriversFileError(f"{drivers_path} lacks {len(unknown)} scenarios of {runs_at[epochs]['none']['run_dir']} "
+                                   f"(e.g. {unknown[0]}); write it again with `{data_command}`")  # fmt: skip
+        scenarios = len(base)
+        rows = [("baseline error", base)]
+        for head in sorted((h for h in runs_at[epochs] if h != "none"), key=figures.head_rank):
+            run = final_step(Path(runs_at[epochs][head]["run_dir"]))
+            if run is not None and run.index.equals(base.index):
+                rows.append((f"{figures.label(head)} gain", base - run))
+        seen = np.isin(first, base.index) & np.isin(again, base.index) & np.isin(other, base.index)
+        pairs = int(seen.sum())
+        for what, values in rows:
+            traits = drivers.loc[values.index]
+            cells = [rank_correlation_interval(traits[t].to_numpy(), values.to_numpy()) for t in TRAITS]
+            if pairs >= 3:  # a rank correlation needs three pairs
+                cells += [rank_correlation_interval(values[first[seen]].to_numpy(), values[b[seen]].to_numpy())
+                          for b in (again, other)]  # fmt: skip
+            shown = [*map(_cell, cells), *["-"] * (len(TRAITS) + 2 - len(cells))]
+            lines.append("| " + " | ".join([str(epochs), what, f"{values.mean():.3f}", *shown]) + " |")
+    return "\n".join(lines + ["", f"Spearman's ρ over the {scenarios:,} validation scenarios (the last two columns over "
+                              f"{pairs:,} vehicles with two windows), 95 % bootstrap interval; bold: the interval "
+                              "excludes 0. A gain is the baseline's final-step minADE minus the head's (positive: the "
+                              "head is better). The traits are the target driver's vType, which the model never sees.",
+                              ""])  # fmt: skip
