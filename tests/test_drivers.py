@@ -16,7 +16,12 @@ from retrospect.data.__main__ import write_drivers
 from retrospect.errors import DataSourceError
 from retrospect.tables.collect import collect_tables
 from retrospect.tables.drivers import DRIVERS_FILE, DriversFileError, drivers_arguments, window_pairs
-from retrospect.tables.stats import NonFiniteError, PairingError, rank_correlation_interval
+from retrospect.tables.stats import (
+    NonFiniteError,
+    PairingError,
+    rank_correlation_difference_interval,
+    rank_correlation_interval,
+)
 
 SWEEPS = {"budget": {"train": [], "table": "budget", "drivers": ["data=sumo"], "title": "Budget"}}
 
@@ -56,6 +61,10 @@ def test_rank_correlation_is_spearmans_with_a_bootstrap_interval():
     assert rank_correlation_interval(x, -x).mean == pytest.approx(-1.0)
     assert rank_correlation_interval(x, rng.normal(size=400)).contains_zero
     assert np.isnan(rank_correlation_interval(x, np.ones(400)).mean)  # a constant trait has no correlation
+    z = rng.normal(size=400)
+    both = rank_correlation_difference_interval(x, y, z)
+    assert both.mean == pytest.approx(spearmanr(x, y).statistic - spearmanr(x, z).statistic, abs=1e-12)
+    assert both.low < both.mean < both.high and not both.contains_zero
     with pytest.raises(PairingError, match="at least 3 pairs of equal length"):
         rank_correlation_interval(x, y[:-1])
     with pytest.raises(NonFiniteError, match="1 values of a rank correlation are not finite"):
@@ -99,9 +108,11 @@ def test_the_gain_table_follows_a_trait_the_gain_is_made_of(tmp_path):
     assert ret_c[8] == "**+1.00** [+1.00, +1.00]"  # the same driver's next window: the same gain
     other = float(ret_c[9].strip(" |*").split()[0])
     assert abs(other) < 0.3  # another driver's: unrelated
+    excess = ret_c[10].strip(" |")
+    assert excess.startswith(f"**{1.0 - other:+.2f}**")  # the same driver's minus another's, its interval clear of 0
     rho = spearmanr(drivers["tau"], base).statistic
     assert rows["baseline error"][4].strip("*").startswith(f"{rho:+.2f}")
-    assert "over the 200 validation scenarios (the last two columns over 100 vehicles with two windows)" in text
+    assert "over the 200 validation scenarios (the last three columns over 100 vehicles with two windows" in text
 
     drivers.drop(index=ids[5]).to_csv(tmp_path / "budget" / DRIVERS_FILE)
     with pytest.raises(DriversFileError, match=r"lacks 1 scenarios of .*epochs=001,head=none,seed=0 \(e.g. sumo/val/"):

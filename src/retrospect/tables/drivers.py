@@ -8,8 +8,9 @@ drivers=<file>``: one row per validation sample):
 
 * Spearman's rho of a trait with the baseline's final-step minADE and with each head's gain (baseline minus head);
 * **the same driver again**: rho of the gains of one vehicle's first two windows (``data.source.hop`` steps apart),
-  against pairs of windows of two different vehicles of the same network (the control). A correction of the
-  driver's own habits repeats in the driver's next window; one of the situation does not.
+  against pairs of windows of two different vehicles of the same network (the control), and their difference with
+  a paired interval. A correction of the driver's own habits repeats in the driver's next window; one of the
+  situation does not.
 """
 
 from __future__ import annotations
@@ -22,7 +23,12 @@ import pandas as pd
 
 from retrospect.errors import RetrospectError
 from retrospect.tables import figures
-from retrospect.tables.stats import Interval, load_per_scenario, rank_correlation_interval
+from retrospect.tables.stats import (
+    Interval,
+    load_per_scenario,
+    rank_correlation_difference_interval,
+    rank_correlation_interval,
+)
 
 #: The file under a sweep's results directory (``<results_dir>/<into>/``) that holds its data's hidden drivers.
 DRIVERS_FILE = "drivers.csv"
@@ -98,7 +104,7 @@ def drivers_table(title: str, recs: list[dict], drivers_path: Path, data_command
     drivers = read_drivers(drivers_path)
     first, again, other = window_pairs(drivers)
     columns = ["predictor epochs", "per scenario", "mean (m)", *(f"ρ {t}" for t in TRAITS.values()),
-               "ρ same driver, next window", "ρ another driver"]  # fmt: skip
+               "ρ same driver, next window", "ρ another driver", "same minus another"]  # fmt: skip
     lines += ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
     runs_at: dict[int, dict[str, dict]] = defaultdict(dict)
     for r in recs:
@@ -125,12 +131,14 @@ def drivers_table(title: str, recs: list[dict], drivers_path: Path, data_command
             traits = drivers.loc[values.index]
             cells = [rank_correlation_interval(traits[t].to_numpy(), values.to_numpy()) for t in TRAITS]
             if pairs >= 3:  # a rank correlation needs three pairs
-                cells += [rank_correlation_interval(values[first[seen]].to_numpy(), values[b[seen]].to_numpy())
-                          for b in (again, other)]  # fmt: skip
-            shown = [*map(_cell, cells), *["-"] * (len(TRAITS) + 2 - len(cells))]
+                one, same, two = (values[w[seen]].to_numpy() for w in (first, again, other))
+                cells += [rank_correlation_interval(one, same), rank_correlation_interval(one, two),
+                          rank_correlation_difference_interval(one, same, two)]  # fmt: skip
+            shown = [*map(_cell, cells), *["-"] * (len(TRAITS) + 3 - len(cells))]
             lines.append("| " + " | ".join([str(epochs), what, f"{values.mean():.3f}", *shown]) + " |")
-    return "\n".join(lines + ["", f"Spearman's ρ over the {scenarios:,} validation scenarios (the last two columns over "
-                              f"{pairs:,} vehicles with two windows), 95 % bootstrap interval; bold: the interval "
+    return "\n".join(lines + ["", f"Spearman's ρ over the {scenarios:,} validation scenarios (the last three columns over "
+                              f"{pairs:,} vehicles with two windows: the gain in a vehicle's next window, in another "
+                              "vehicle's of the same network, and the difference, paired), 95 % bootstrap interval; bold: the interval "
                               "excludes 0. A gain is the baseline's final-step minADE minus the head's (positive: the "
                               "head is better). The traits are the target driver's vType, which the model never sees.",
                               ""])  # fmt: skip

@@ -89,26 +89,43 @@ def bootstrap_interval(diff: np.ndarray, level: float = 0.95, resamples: int = 2
     return Interval(float(diff.mean()), float(np.quantile(means, tail)), float(np.quantile(means, 1 - tail)))
 
 
+def _rank_correlations(x: np.ndarray, ys: list[np.ndarray], resamples: int, seed: int) -> tuple[list[float], np.ndarray]:
+    """Spearman's rho of ``x`` with each of ``ys`` and, per bootstrap resample of the pairs (their ranks kept: each
+    resample's correlation is Pearson's of the ranks it drew), the same rhos: (rhos, array (resamples, len(ys)))."""
+    from scipy.stats import rankdata
+
+    arrays = [np.asarray(a, float) for a in (x, *ys)]
+    if any(len(a) != len(arrays[0]) for a in arrays) or len(arrays[0]) < 3:
+        raise PairingError(f"a rank correlation needs at least 3 pairs of equal length, got {[len(a) for a in arrays]}")
+    if bad := sum(int((~np.isfinite(a)).sum()) for a in arrays):
+        raise NonFiniteError(f"{bad} values of a rank correlation are not finite")
+    ranks = [rankdata(a) for a in arrays]
+    if any(r.min() == r.max() for r in ranks):  # a constant has no rank correlation
+        return [float("nan")] * len(ys), np.full((resamples, len(ys)), np.nan)
+    idx = np.random.default_rng(seed).integers(0, len(arrays[0]), size=(resamples, len(arrays[0])))
+    drawn = [r[idx] - r[idx].mean(axis=1, keepdims=True) for r in ranks]
+    with np.errstate(invalid="ignore", divide="ignore"):  # a resample of constant ranks has no correlation
+        rhos = [(drawn[0] * d).sum(axis=1) / np.sqrt((drawn[0] ** 2).sum(axis=1) * (d * d).sum(axis=1)) for d in drawn[1:]]
+    return [float(np.corrcoef(ranks[0], r)[0, 1]) for r in ranks[1:]], np.stack(rhos, axis=1)
+
+
+def _percentiles(mean: float, draws: np.ndarray, level: float) -> Interval:
+    tail = (1 - level) / 2
+    if np.isnan(mean):
+        return Interval(mean, mean, mean)
+    return Interval(mean, float(np.nanquantile(draws, tail)), float(np.nanquantile(draws, 1 - tail)))
+
+
 def rank_correlation_interval(x: np.ndarray, y: np.ndarray, level: float = 0.95, resamples: int = 2000,
                               seed: int = 0) -> Interval:  # fmt: skip
     """Spearman's rank correlation of paired values with a percentile bootstrap interval (pairs resampled, their
-    ranks kept: the correlation of each resample is Pearson's of the ranks it drew); NaN where one side is constant."""
-    from scipy.stats import rankdata
+    ranks kept); NaN where one side is constant."""
+    (rho,), draws = _rank_correlations(x, [y], resamples, seed)
+    return _percentiles(rho, draws[:, 0], level)
 
-    x, y = np.asarray(x, float), np.asarray(y, float)
-    if len(x) != len(y) or len(x) < 3:
-        raise PairingError(f"a rank correlation needs at least 3 pairs of equal length, got {len(x)} and {len(y)}")
-    if not (np.isfinite(x).all() and np.isfinite(y).all()):
-        raise NonFiniteError(f"{int((~np.isfinite(x)).sum() + (~np.isfinite(y)).sum())} values of a rank correlation "
-                             "are not finite")  # fmt: skip
-    rx, ry = rankdata(x), rankdata(y)
-    idx = np.random.default_rng(seed).integers(0, len(x), size=(resamples, len(x)))
-    a, b = rx[idx], ry[idx]
-    a, b = a - a.mean(axis=1, keepdims=True), b - b.mean(axis=1, keepdims=True)
-    if rx.min() == rx.max() or ry.min() == ry.max():  # a constant has no rank correlation
-        return Interval(float("nan"), float("nan"), float("nan"))
-    with np.errstate(invalid="ignore", divide="ignore"):  # a resample of constant ranks has no correlation
-        rhos = (a * b).sum(axis=1) / np.sqrt((a * a).sum(axis=1) * (b * b).sum(axis=1))
-    tail = (1 - level) / 2
-    rho = float(np.corrcoef(rx, ry)[0, 1])
-    return Interval(rho, float(np.nanquantile(rhos, tail)), float(np.nanquantile(rhos, 1 - tail)))
+
+def rank_correlation_difference_interval(x: np.ndarray, y: np.ndarray, z: np.ndarray, level: float = 0.95,
+                                         resamples: int = 2000, seed: int = 0) -> Interval:  # fmt: skip
+    """rho(x, y) - rho(x, z) over the same triples, with a paired bootstrap interval (the triples resampled)."""
+    (a, b), draws = _rank_correlations(x, [y, z], resamples, seed)
+    return _percentiles(a - b, draws[:, 0] - draws[:, 1], level)
