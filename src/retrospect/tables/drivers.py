@@ -136,9 +136,9 @@ def drivers_table(title: str, recs: list[dict], drivers_path: Path, data_command
                           rank_correlation_difference_interval(one, same, two)]  # fmt: skip
             shown = [*map(_cell, cells), *["-"] * (len(TRAITS) + 3 - len(cells))]
             lines.append("| " + " | ".join([str(epochs), what, f"{values.mean():.3f}", *shown]) + " |")
-    return "\n".join(lines + ["", f"Spearman's ρ over the {scenarios:,} validation scenarios (the last three columns over "
-                              f"{pairs:,} vehicles with two windows: the gain in a vehicle's next window, in another "
-                              "vehicle's of the same network, and the difference, paired), 95 % bootstrap interval; bold: the interval "
-                              "excludes 0. A gain is the baseline's final-step minADE minus the head's (positive: the "
-                              "head is better). The traits are the target driver's vType, which the model never sees.",
-                              ""])  # fmt: skip
+    caption = (f"Spearman's ρ over the {scenarios:,} validation scenarios (the last three columns over {pairs:,} vehicles "
+               "with two windows: the gain in a vehicle's next window, in another vehicle's of the same network, and the "
+               "difference, paired), 95 % bootstrap interval; bold: the interval excludes 0. A gain is the baseline's "
+               "final-step minADE minus the head's (positive: the head is better). The traits are the target driver's "
+               "vType, which the model never sees.")
+    return "\n".join(lines + ["", caption, ""])
