@@ -57,7 +57,7 @@ def run_experiments(cfg: DictConfig, sweeps: dict, out_dir: Path, results_dir: P
             publish(run_dir, out_dir, results_dir, keep_record=job.again, source=job.source)
 
     server = JobServer(Path(project_root()))  # the jobs start as forks of one process that has imported them
-    for name, spec in sweeps.items():  # a sweep's hidden drivers (tables/drivers.py): a minute of SUMO, first
+    for name, spec in sweeps.items():  # a sweep's hidden drivers (tables/drivers.py): its val networks simulated again
         if spec.get("drivers") is not None:
             into = spec.get("into") or name
             write_drivers(spec["drivers"], list(cfg.profile.common), results_dir / into, out_dir / into, server)
