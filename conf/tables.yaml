@@ -11,6 +11,7 @@
 #   threads: N       torch threads per training job (default 1): fixed here, since a CPU training's numbers depend on it
 #   drivers: [data overrides]  the hidden driver of each validation target (SUMO), written by the data command into
 #                    the sweep's results: a budget table is followed by what its gain follows among the driver traits
+#   repeats: true    a main table is followed by whether each head's gain repeats in an agent's next window
 #   table: main | curve | budget | buffer | physics; title; baseline_from: sweeps whose head=none runs a table
 #   without its own baseline compares with; reference: the in-distribution sweeps of an OOD table
 # The profile (conf/profile/) picks the experiments, seeds and budgets; runs go to out_dir (not tracked), their
@@ -154,6 +155,7 @@ sweeps:
     train: ["experiment=interaction_retro", "head=ret_s,ret_c"]
     of: converge_interaction
     baseline_from: converge_interaction
+    repeats: true  # does a recorded driver's gain repeat in the driver's next window? (tables/drivers.py)
     title: "INTERACTION (real recordings, all shared locations, split by recording), LAformer, two stages"
   blank_interaction:
     eval: ["eval.blank_buffer=true"]

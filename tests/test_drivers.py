@@ -39,13 +39,16 @@ def drivers_frame(vehicles: int = 100, recordings: int = 4, seed: int = 0) -> pd
     return pd.DataFrame(rows).set_index("source_id")
 
 
-def write_run(root: Path, name: str, head: str, ids: np.ndarray, final: np.ndarray) -> Path:
-    d = root / "budget" / name
+def write_run(root: Path, name: str, head: str, ids: np.ndarray, final: np.ndarray, sweep: str = "budget",
+              predictor_epochs: int | None = 1) -> Path:  # fmt: skip
+    d = root / sweep / name
     d.mkdir(parents=True)
     errors = np.stack([final * 1.2, final * 1.1, final], -1).astype(np.float32)
     rec = {"dataset": "sumo", "head": head, "model": "LAformer", "K": 5, "B": 6, "R": 3, "split": "val", "seed": 0,
            "agent_dropout": 0.0, "minADE": errors.mean(0).tolist(), "minFDE": [1.0, 2.0, 3.0], "MR": [0.5, 0.4, 0.3],
-           "metric_conventions": {"min_criterion": "ADE"}, "predictor_epochs": 1}  # fmt: skip
+           "metric_conventions": {"min_criterion": "ADE"}}  # fmt: skip
+    if predictor_epochs:
+        rec["predictor_epochs"] = predictor_epochs
     (d / "metrics.json").write_text(json.dumps(rec))
     np.savez(d / "per_scenario.npz", source_ids=ids, minADE=errors)
     return d
@@ -112,7 +115,7 @@ def test_the_gain_table_follows_a_trait_the_gain_is_made_of(tmp_path):
     assert excess.startswith(f"**{1.0 - other:+.2f}**")  # the same driver's minus another's, its interval clear of 0
     rho = spearmanr(drivers["tau"], base).statistic
     assert rows["baseline error"][4].strip("*").startswith(f"{rho:+.2f}")
-    assert "over the 200 validation scenarios (the last three columns over 100 vehicles with two windows" in text
+    assert "over the 200 validation scenarios (the last three columns over 100 agents with two windows" in text
 
     drivers.drop(index=ids[5]).to_csv(tmp_path / "budget" / DRIVERS_FILE)
     with pytest.raises(DriversFileError, match=r"lacks 1 scenarios of .*epochs=001,head=none,seed=0 \(e.g. sumo/val/"):
@@ -150,3 +153,23 @@ def test_the_drivers_file_is_written_from_the_data_the_runs_saw():
     common = ["data.source.val_networks=1", "logger=csv", "data.limit_val=24"]
     assert drivers_arguments(["data=sumo"], common, Path("r/drivers.csv")) == [
         "data.source.val_networks=1", "data.limit_val=24", "data=sumo", "drivers=r/drivers.csv"]
+
+
+def test_a_main_table_with_repeats_asks_whether_an_agents_gain_comes_again_in_its_next_window(tmp_path):
+    agents = drivers_frame()  # only the sample ids are used: <recording>/<agent>@<start>
+    ids = agents.index.to_numpy(dtype=str)
+    rng = np.random.default_rng(4)
+    base = rng.gamma(4.0, 0.5, size=len(ids)) + 1.0
+    per_agent = {v: rng.uniform(0.0, 0.5) for v in agents["vehicle"].unique()}
+    gain = agents["vehicle"].map(per_agent).to_numpy()  # the same gain in both of an agent's windows
+    write_run(tmp_path, "seed=0", "none", ids, base, sweep="converge_x", predictor_epochs=None)
+    write_run(tmp_path, "head=ret_c,seed=0", "ret_c", ids, base - gain, sweep="x", predictor_epochs=None)
+    sweeps = {"converge_x": {"train": [], "table": "curve"},
+              "x": {"train": [], "of": "converge_x", "baseline_from": "converge_x", "repeats": True, "title": "X"}}
+    text = collect_tables(tmp_path, sweeps).read_text()
+    section = text.split("### Does the gain repeat for the same agent?")[1]
+    assert section.startswith(" Its next window against another agent's (x, seed 0)")
+    row = next(line for line in section.splitlines() if line.startswith("| Ret-C gain |")).split(" | ")
+    assert row[1] == f"{gain.mean():.3f}" and row[2] == "**+1.00** [+1.00, +1.00]"
+    assert abs(float(row[3].strip("*").split()[0])) < 0.3 and row[4].startswith("**")
+    assert "over 100 agents with two windows" in section

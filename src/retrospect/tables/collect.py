@@ -4,7 +4,8 @@ Table kinds (the ``table`` key of a sweep in conf/tables.yaml): ``main`` (models
 difference to the baseline with a paired bootstrap 95 % interval, per-step curves; OOD tables also give the share
 of the baseline's degradation each head avoids), ``curve`` (a baseline's validation curve until it stopped),
 ``budget`` (the gain against the predictor's training epochs; with ``drivers``, followed by what the gain follows
-among the validation targets' hidden driver traits, tables/drivers.py), ``buffer`` (the buffer-length ablation) and
+among the validation targets' hidden driver traits, tables/drivers.py; a main table with ``repeats`` is followed by
+the same-agent test of its gain), ``buffer`` (the buffer-length ablation) and
 ``physics`` (references drawn into every table of their data set).
 """
 
@@ -19,7 +20,7 @@ from omegaconf import OmegaConf
 
 from retrospect import heads
 from retrospect.tables import figures
-from retrospect.tables.drivers import DRIVERS_FILE, drivers_table
+from retrospect.tables.drivers import DRIVERS_FILE, drivers_table, repeats_table
 from retrospect.tables.stats import Interval, bootstrap_interval, change_of_differences, mean_std, paired_differences
 
 
@@ -272,6 +273,17 @@ def buffer_table(title: str, recs: list[dict], refs: list[dict]) -> str:
     return "\n".join(lines + [""])
 
 
+def repeats_of(sweep: str, recs: list[dict], pool: list[dict]) -> str:
+    """The same-agent test (tables/drivers.py) of a table's heads against their baseline, for its first seed."""
+    heads = [r for r in recs if not is_baseline(r) and not r.get("physics") and not r.get("memory")]
+    seed = min((r.get("seed", 0) for r in heads), default=0)
+    base = [b for b in baseline_of(heads, pool) if b.get("seed", 0) == seed] if heads else []
+    if not base:
+        return ""
+    title = f"Does the gain repeat for the same agent? Its next window against another agent's ({sweep}, seed {seed})"
+    return repeats_table(title, base[0], {r["head"]: r for r in heads if r.get("seed", 0) == seed})
+
+
 def collect_tables(results_dir: Path, sweeps: dict | None = None, caption: str = "") -> Path:
     """Write ``tables.md`` and the figures into ``results_dir`` from its published runs; return the tables' path."""
     records = load_records(results_dir)
@@ -324,6 +336,8 @@ def collect_tables(results_dir: Path, sweeps: dict | None = None, caption: str =
             parts.append(main_table(title, refs + shown, refs + shown + borrowed, reference))
             pool = refs + shown + borrowed
             figures.plot_steps(shown, refs, fig_dir / f"{d}_per_step.png", title, lambda runs: baseline_of(runs, pool))  # noqa: B023
+            if spec.get("repeats"):
+                parts.append(repeats_of(d, shown, pool))
     path = results_dir / "tables.md"
     path.write_text("\n".join(parts))
     return path

@@ -95,6 +95,64 @@ def _cell(iv: Interval) -> str:
     return f"{mark}{iv.mean:+.2f}{mark} [{iv.low:+.2f}, {iv.high:+.2f}]"
 
 
+def agents_of(ids: np.ndarray) -> pd.DataFrame:
+    """Each sample's agent and recording from its id alone (``<recording>/<agent>@<start>``, as data/rollout.py names
+    samples): the ``vehicle`` and ``recording`` columns of a drivers file, for data without hidden drivers."""
+    agents = pd.Series(np.asarray(ids, dtype=str)).str.rsplit("@", n=1).str[0]
+    return pd.DataFrame({"vehicle": agents.to_numpy(), "recording": agents.str.rsplit("/", n=1).str[0].to_numpy()},
+                        index=pd.Index(np.asarray(ids, dtype=str), name="source_id"))  # fmt: skip
+
+
+def gain_rows(base_run: dict, head_runs: dict[str, dict]) -> list[tuple[str, pd.Series]]:
+    """The baseline's final-step error per scenario and each head's gain over it (baseline minus head), by label;
+    empty where the baseline has no per_scenario.npz."""
+    base = final_step(Path(base_run["run_dir"]))
+    if base is None:
+        return []
+    rows = [("baseline error", base)]
+    for head in sorted(head_runs, key=figures.head_rank):
+        run = final_step(Path(head_runs[head]["run_dir"]))
+        if run is not None and run.index.equals(base.index):
+            rows.append((f"{figures.label(head)} gain", base - run))
+    return rows
+
+
+def repeat_cells(values: pd.Series, pairs: tuple[np.ndarray, np.ndarray, np.ndarray]) -> list[Interval] | None:
+    """rho of the values in an agent's two windows, in two agents' of one recording, and the difference (paired);
+    None with fewer than three pairs among the values' scenarios."""
+    seen = np.logical_and.reduce([np.isin(w, values.index) for w in pairs]) if len(pairs[0]) else np.zeros(0, bool)
+    if seen.sum() < 3:
+        return None
+    one, same, two = (values[w[seen]].to_numpy() for w in pairs)
+    return [rank_correlation_interval(one, same), rank_correlation_interval(one, two),
+            rank_correlation_difference_interval(one, same, two)]  # fmt: skip
+
+
+REPEAT_COLUMNS = ["ρ same driver, next window", "ρ another driver", "same minus another"]
+
+
+def _caption(scenarios: int, pairs: int, traits: bool) -> str:
+    over = f"over the {scenarios:,} validation scenarios (the last three columns over" if traits else "(over"
+    return (f"Spearman's ρ {over} {pairs:,} agents with two windows: the value in an agent's next window, in another "
+            "agent's of the same recording, and the difference, paired), 95 % bootstrap interval; bold: the interval "
+            "excludes 0. A gain is the baseline's final-step minADE minus the head's (positive: the head is better)."
+            + (" The traits are the target driver's vType, which the model never sees." if traits else ""))
+
+
+def repeats_table(title: str, base_run: dict, head_runs: dict[str, dict]) -> str:
+    """Does a head's gain repeat for the same agent in its next window, more than for another agent? From the
+    sample ids alone (any data set: an agent is a recorded track)."""
+    rows = gain_rows(base_run, head_runs)
+    lines = [f"### {title}", "", "| per scenario | mean (m) | " + " | ".join(REPEAT_COLUMNS) + " |", "|---|---|---|---|---|"]
+    if not rows:
+        return "\n".join(lines[:2] + [f"(No per_scenario.npz in {base_run['run_dir']}.)", ""])
+    pairs = window_pairs(agents_of(rows[0][1].index.to_numpy()))
+    for what, values in rows:
+        cells = repeat_cells(values, pairs)
+        lines.append(f"| {what} | {values.mean():.3f} | " + " | ".join(map(_cell, cells) if cells else ["-"] * 3) + " |")
+    return "\n".join(lines + ["", _caption(len(rows[0][1]), len(pairs[0]), traits=False), ""])
+
+
 def drivers_table(title: str, recs: list[dict], drivers_path: Path, data_command: str) -> str:
     """Rows: per rung of the ladder (``predictor_epochs``), the baseline's error and each head's gain; columns: their
     rank correlation with each trait, and between one driver's two windows against two drivers' (95 % intervals)."""
@@ -102,43 +160,28 @@ def drivers_table(title: str, recs: list[dict], drivers_path: Path, data_command
     if not drivers_path.is_file():
         return "\n".join(lines + [f"(Not written: {drivers_path} is missing; `{data_command}` writes it.)", ""])
     drivers = read_drivers(drivers_path)
-    first, again, other = window_pairs(drivers)
-    columns = ["predictor epochs", "per scenario", "mean (m)", *(f"ρ {t}" for t in TRAITS.values()),
-               "ρ same driver, next window", "ρ another driver", "same minus another"]  # fmt: skip
+    pairs = window_pairs(drivers)
+    columns = ["predictor epochs", "per scenario", "mean (m)", *(f"ρ {t}" for t in TRAITS.values()), *REPEAT_COLUMNS]
     lines += ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
     runs_at: dict[int, dict[str, dict]] = defaultdict(dict)
     for r in recs:
         if r.get("predictor_epochs"):
             runs_at[int(r["predictor_epochs"])].setdefault(r["head"], r)
-    scenarios = pairs = 0
+    scenarios = used = 0
     for epochs in sorted(runs_at):
-        base = final_step(Path(runs_at[epochs]["none"]["run_dir"])) if "none" in runs_at[epochs] else None
-        if base is None:
+        if "none" not in runs_at[epochs]:
             continue
-        unknown = base.index.difference(drivers.index)
-        if len(unknown):
-            raise DriversFileError(f"{drivers_path} lacks {len(unknown)} scenarios of {runs_at[epochs]['none']['run_dir']} "
+        base_run = runs_at[epochs]["none"]
+        rows = gain_rows(base_run, {h: r for h, r in runs_at[epochs].items() if h != "none"})
+        if rows and len(unknown := rows[0][1].index.difference(drivers.index)):
+            raise DriversFileError(f"{drivers_path} lacks {len(unknown)} scenarios of {base_run['run_dir']} "
                                    f"(e.g. {unknown[0]}); write it again with `{data_command}`")  # fmt: skip
-        scenarios = len(base)
-        rows = [("baseline error", base)]
-        for head in sorted((h for h in runs_at[epochs] if h != "none"), key=figures.head_rank):
-            run = final_step(Path(runs_at[epochs][head]["run_dir"]))
-            if run is not None and run.index.equals(base.index):
-                rows.append((f"{figures.label(head)} gain", base - run))
-        seen = np.isin(first, base.index) & np.isin(again, base.index) & np.isin(other, base.index)
-        pairs = int(seen.sum())
         for what, values in rows:
             traits = drivers.loc[values.index]
             cells = [rank_correlation_interval(traits[t].to_numpy(), values.to_numpy()) for t in TRAITS]
-            if pairs >= 3:  # a rank correlation needs three pairs
-                one, same, two = (values[w[seen]].to_numpy() for w in (first, again, other))
-                cells += [rank_correlation_interval(one, same), rank_correlation_interval(one, two),
-                          rank_correlation_difference_interval(one, same, two)]  # fmt: skip
-            shown = [*map(_cell, cells), *["-"] * (len(TRAITS) + 3 - len(cells))]
+            repeats = repeat_cells(values, pairs)
+            shown = [*map(_cell, cells), *(map(_cell, repeats) if repeats else ["-"] * len(REPEAT_COLUMNS))]
             lines.append("| " + " | ".join([str(epochs), what, f"{values.mean():.3f}", *shown]) + " |")
-    caption = (f"Spearman's ρ over the {scenarios:,} validation scenarios (the last three columns over {pairs:,} vehicles "
-               "with two windows: the gain in a vehicle's next window, in another vehicle's of the same network, and the "
-               "difference, paired), 95 % bootstrap interval; bold: the interval excludes 0. A gain is the baseline's "
-               "final-step minADE minus the head's (positive: the head is better). The traits are the target driver's "
-               "vType, which the model never sees.")
-    return "\n".join(lines + ["", caption, ""])
+            scenarios = len(values)
+            used = int(np.logical_and.reduce([np.isin(w, values.index) for w in pairs]).sum()) if len(pairs[0]) else 0
+    return "\n".join(lines + ["", _caption(scenarios, used, traits=True), ""])
