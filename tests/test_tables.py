@@ -451,3 +451,17 @@ def test_the_per_step_figure_draws_each_model_over_its_baseline_beside_the_absol
     assert len(left.get_lines()) == 3
     figures.plot_steps(recs, [], tmp_path / "steps.png", "steps")  # no baselines to divide by: one panel
     assert len(captured[-1]) == 1
+
+
+def test_a_head_on_fewer_seeds_than_its_baseline_is_compared_with_the_baseline_of_its_own_seeds(tmp_path):
+    # seed 1 of the baseline has finished, its heads have not: Ret-C (seed 0) against seed 0's baseline, not the mean
+    seed0, seed1 = scenario_errors(0.8, 0), scenario_errors(1.0, 1)
+    write_run(tmp_path, "converge", "seed=0", "none", seed0.mean(0).tolist(), per_scenario=seed0)
+    write_run(tmp_path, "converge", "seed=1", "none", seed1.mean(0).tolist(), seed=1, per_scenario=seed1)
+    write_run(tmp_path, "main", "head=ret_c,seed=0", "ret_c", (seed0 * 0.9).mean(0).tolist(), per_scenario=seed0 * 0.9)
+    text = collect_tables(tmp_path, {n: SWEEPS[n] for n in ("converge", "main")}).read_text()
+    main = text.split("### Main")[1]
+    baseline = next(line for line in main.splitlines() if line.startswith("| baseline"))
+    assert "| 2 | " in baseline and " ± " in baseline  # its own row: both seeds
+    ret_c = next(line for line in main.splitlines() if line.startswith("| Ret-C"))
+    assert "| -10.0 % |" in ret_c and "| 0.90 / 0.90 / 0.90 |" in ret_c

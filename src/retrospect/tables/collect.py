@@ -69,9 +69,13 @@ def _steps(runs: list[dict]) -> list[float]:
 
 
 def baseline_of(runs: list[dict], pool: list[dict]) -> list[dict]:
-    """The baseline runs (head=none, no memory) of the same predictor (model) and data among ``pool``."""
+    """The baseline runs (head=none, no memory) of the same predictor (model) and data among ``pool``: those of the
+    runs' seeds where there are any (a head trained on fewer seeds than its baseline so far is compared with the
+    baseline of its own seeds, not with the mean over all)."""
     model, data, k = runs[0].get("model"), runs[0]["dataset"], runs[0]["K"]
-    return [r for r in pool if is_baseline(r) and r.get("model") == model and r["dataset"] == data and r["K"] == k]
+    base = [r for r in pool if is_baseline(r) and r.get("model") == model and r["dataset"] == data and r["K"] == k]
+    seeds = {r.get("seed") for r in runs}
+    return [r for r in base if r.get("seed") in seeds] or base
 
 
 def seed_pairs(runs: list[dict], base: list[dict]) -> list[tuple[Path, Path]]:
