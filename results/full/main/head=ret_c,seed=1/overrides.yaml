@@ -1,0 +1,6 @@
+- experiment=sumo_retro
+- head=ret_c
+- seed=1
+- system.predictor_checkpoint='/work/persist/tables/full/converge/seed=1/checkpoints/epoch012.ckpt'
+- resume=true
+- trainer.enable_progress_bar=false
