@@ -1,0 +1,4 @@
+- data=sumo
+- ckpt_path='/work/persist/tables/full/main/head=ret_c,seed=1/checkpoints/epoch019.ckpt'
+- eval=ood
+- seed=1

@@ -1,0 +1,4 @@
+- data=sumo
+- ckpt_path='/work/persist/tables/full/main/head=ret_s,seed=1/checkpoints/epoch018.ckpt'
+- eval=ood_nearest
+- seed=1
