@@ -12,11 +12,11 @@ from conftest import make_recording
 from retrospect.data.batch import RolloutBatch, collate_rollouts, step_views
 from retrospect.data.geometry import apply_transform, relative_transforms, se2_matrix, to_frame
 from retrospect.data.lanes import resample_polyline, segment_lanes
-from retrospect.data.rollout import DiscardCounter, RolloutSpec, build_rollout, cut_rollouts
+from retrospect.data.rollout import DiscardCounter, RolloutSpec, build_rollout, cut_rollouts, split_sample_id
 from retrospect.data.scenario import Scenario
 from retrospect.data.store import RolloutStore, write_store
 from retrospect.data.transforms import AgentDropout, closest_approach
-from retrospect.errors import BatchValidationError, CacheError, ScenarioValidationError
+from retrospect.errors import BatchValidationError, CacheError, SampleIdError, ScenarioValidationError
 
 SPEC = RolloutSpec(history=4, future=12, steps=7, stride=1, max_lanes=40)
 
@@ -80,6 +80,19 @@ def test_rollout_frames_and_shapes():
         fut0 = apply_transform(torch.tensor(v["target_future"][r]), torch.tensor(t[0, r])).numpy()
         c = SPEC.current_index(r)
         np.testing.assert_allclose(fut0, s.tracks[0, c + 1 : c + 13, :2], atol=1e-3)
+
+
+def test_sample_ids_name_scenario_and_start_frame():
+    out, _ = samples(make_recording())
+    scenarios = {split_sample_id(s.source_id) for s in out}
+    assert len(scenarios) == len(out)  # one id per sample
+    for s in out:
+        scenario, start = split_sample_id(s.source_id)
+        assert s.source_id == f"{scenario}@{start}" and "@" not in scenario
+    assert split_sample_id("DR_X/vehicle_tracks_000/12@40") == ("DR_X/vehicle_tracks_000/12", 40)
+    for bad in ("DR_X/12", "DR_X/12@", "DR_X/12@4a"):
+        with pytest.raises(SampleIdError, match="not <scenario>@<start frame>"):
+            split_sample_id(bad)
 
 
 def test_no_future_information_in_any_history():

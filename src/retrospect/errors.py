@@ -13,6 +13,10 @@ class BatchValidationError(RetrospectError, ValueError):
     """A RolloutBatch's tensors disagree in shape or dtype."""
 
 
+class SampleIdError(RetrospectError, ValueError):
+    """A rollout sample's id is not ``<scenario>@<start frame>`` (a results or drivers file written by other code)."""
+
+
 class NothingToTrainError(RetrospectError, ValueError):
     """Training was asked of a system without trainable parameters (a physics predictor and head=none)."""
 

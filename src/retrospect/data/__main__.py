@@ -13,6 +13,7 @@ from omegaconf import DictConfig
 from retrospect.cli_errors import report_named_errors
 from retrospect.config.schema import project_root, register_configs
 from retrospect.config.validation import validate_config
+from retrospect.data.rollout import split_sample_id
 from retrospect.errors import DataSourceError
 
 log = logging.getLogger("retrospect.data")
@@ -61,7 +62,7 @@ def write_drivers(dm, path: Path) -> Path:
         raise DataSourceError(f"data '{dm.name}': its source has no hidden drivers (the SUMO sources have); drop drivers=")
     table = drivers("val", dm.seed)
     ids = dm.dataset("val").store.source_ids
-    agents = [i.rsplit("@", 1)[0] for i in ids]
+    agents = [split_sample_id(i)[0] for i in ids]
     missing = sorted(set(agents) - set(table.index))
     if missing:
         raise DataSourceError(f"data '{dm.name}': {len(missing)} validation targets (e.g. {missing[0]}) are not in its "

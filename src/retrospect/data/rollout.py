@@ -18,6 +18,21 @@ from retrospect.config.options import config_of
 from retrospect.data.geometry import rotate, to_frame, wrap_angle
 from retrospect.data.lanes import LaneSegments, nearest_segments, segment_lanes
 from retrospect.data.scenario import Recording, Scenario
+from retrospect.errors import SampleIdError
+
+
+def sample_id(scenario_id: str, start: int) -> str:
+    """A rollout sample's id: its scenario's (``<recording>/<agent>``) and the frame its first step starts at."""
+    return f"{scenario_id}@{start}"
+
+
+def split_sample_id(sample: str) -> tuple[str, int]:
+    """The scenario id and start frame that ``sample_id`` joined (what the tables group a sample's agent by)."""
+    scenario, at, start = sample.rpartition("@")
+    if not at or not start.isdigit():
+        raise SampleIdError(f"sample id {sample!r} is not <scenario>@<start frame>: was its file written by other code?")
+    return scenario, int(start)
+
 
 #: Per-timestep columns of ``RolloutSample.tracks``.
 TRACK_FEATURES = ("x", "y", "yaw", "vx", "vy")
@@ -152,7 +167,7 @@ def build_rollout(
 
     poses = np.stack([tracks[0, c, :3] for c in cur]).astype(np.float32)
     return RolloutSample(
-        source_id=f"{scenario.source_id}@{start}",
+        source_id=sample_id(scenario.source_id, start),
         tracks=tracks.astype(np.float32),
         valid=v,
         sizes=scenario.sizes[keep].astype(np.float32),

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from retrospect.data.rollout import split_sample_id
 from retrospect.errors import RetrospectError
 from retrospect.tables import figures
 from retrospect.tables.stats import (
@@ -68,7 +69,7 @@ def window_pairs(drivers: pd.DataFrame, seed: int = 0) -> tuple[np.ndarray, np.n
     """Sample ids of each vehicle's first two windows (``first``, ``again``), and for each pair the second window of
     another vehicle of the same recording (``other``: a random derangement within the recording; pairs alone in
     their recording are left out of all three)."""
-    start = drivers.index.str.rsplit("@", n=1).str[1].astype(int)
+    start = [split_sample_id(i)[1] for i in drivers.index]
     ordered = drivers.assign(start=start).sort_values(["vehicle", "start"])
     windows = ordered.groupby("vehicle", sort=True)
     two = [(g.index[0], g.index[1], g["recording"].iloc[0]) for _, g in windows if len(g) >= 2]
@@ -98,8 +99,8 @@ def _cell(iv: Interval) -> str:
 def agents_of(ids: np.ndarray) -> pd.DataFrame:
     """Each sample's agent and recording from its id alone (``<recording>/<agent>@<start>``, as data/rollout.py names
     samples): the ``vehicle`` and ``recording`` columns of a drivers file, for data without hidden drivers."""
-    agents = pd.Series(np.asarray(ids, dtype=str)).str.rsplit("@", n=1).str[0]
-    return pd.DataFrame({"vehicle": agents.to_numpy(), "recording": agents.str.rsplit("/", n=1).str[0].to_numpy()},
+    agents = [split_sample_id(i)[0] for i in ids]
+    return pd.DataFrame({"vehicle": agents, "recording": [a.rpartition("/")[0] for a in agents]},
                         index=pd.Index(np.asarray(ids, dtype=str), name="source_id"))  # fmt: skip
 
 
@@ -117,10 +118,15 @@ def gain_rows(base_run: dict, head_runs: dict[str, dict]) -> list[tuple[str, pd.
     return rows
 
 
+def pairs_among(scenarios: pd.Index, pairs: tuple[np.ndarray, np.ndarray, np.ndarray]) -> np.ndarray:
+    """Which window pairs (and their control) lie wholly among these scenarios."""
+    return np.logical_and.reduce([np.isin(w, scenarios) for w in pairs]) if len(pairs[0]) else np.zeros(0, bool)
+
+
 def repeat_cells(values: pd.Series, pairs: tuple[np.ndarray, np.ndarray, np.ndarray]) -> list[Interval] | None:
     """rho of the values in an agent's two windows, in two agents' of one recording, and the difference (paired);
     None with fewer than three pairs among the values' scenarios."""
-    seen = np.logical_and.reduce([np.isin(w, values.index) for w in pairs]) if len(pairs[0]) else np.zeros(0, bool)
+    seen = pairs_among(values.index, pairs)
     if seen.sum() < 3:
         return None
     one, same, two = (values[w[seen]].to_numpy() for w in pairs)
@@ -183,5 +189,5 @@ def drivers_table(title: str, recs: list[dict], drivers_path: Path, data_command
             shown = [*map(_cell, cells), *(map(_cell, repeats) if repeats else ["-"] * len(REPEAT_COLUMNS))]
             lines.append("| " + " | ".join([str(epochs), what, f"{values.mean():.3f}", *shown]) + " |")
             scenarios = len(values)
-            used = int(np.logical_and.reduce([np.isin(w, values.index) for w in pairs]).sum()) if len(pairs[0]) else 0
+            used = int(pairs_among(values.index, pairs).sum())
     return "\n".join(lines + ["", _caption(scenarios, used, traits=True), ""])
