@@ -301,7 +301,9 @@ def test_every_table_kind_with_seeds_intervals_and_physics_rows(tmp_path):
               per_scenario=rung)  # fmt: skip
     write_run(tmp_path, "budget", "epochs=001,head=ret_c,seed=0", "ret_c", [2.0, 2.0, 1.5], predictor_epochs=1,
               per_scenario=rung * 0.5)  # fmt: skip
-    write_run(tmp_path, "buffer", "B=1,head=ret_c,seed=0", "ret_c", [1.9, 1.9, 1.9], b=1)
+    base0 = scenario_errors(2.0, 0)
+    write_run(tmp_path, "buffer", "B=1,head=ret_c,seed=0", "ret_c", (base0 * 0.9).mean(0).tolist(), b=1,
+              per_scenario=base0 * 0.9)  # fmt: skip
     write_run(tmp_path, "ood", "seed=0", "none", [2.5, 2.5, 2.6], agent_dropout=0.1)
     write_run(tmp_path, "ood", "head=ret_c,seed=0", "ret_c", [2.0, 1.8, 1.7], agent_dropout=0.1)
     text = collect_tables(tmp_path, SWEEPS).read_text()
@@ -322,9 +324,16 @@ def test_every_table_kind_with_seeds_intervals_and_physics_rows(tmp_path):
     rung_row = next(line for line in budget.splitlines() if line.startswith("| 1 |"))
     half = -0.5 * rung[:, -1].mean()
     assert f"| -50.0 % | {half:+.3f} [" in rung_row and "contains 0" not in rung_row
-    assert "| Ret-C | 1.900 |" in text.split("### Buffer")[1]
+    # the buffer ablation (seed 0 only) is paired with seed 0's baseline, and its B=6 row is seed 0's main run
+    buffer = text.split("### Buffer")[1].split("###")[0]
+    rows = [line.split(" | ") for line in buffer.splitlines() if line.startswith("| ")][1:]
+    assert [(r[0], r[2], r[3]) for r in rows] == [("| physics: constant_velocity (K=5)", "-", "1"),
+                                                  ("| baseline (no retrospection)", "-", "1"), ("| Ret-C", "1", "1"),
+                                                  ("| Ret-C", "6", "1")]  # fmt: skip
+    assert rows[1][4] == f"{base0[:, -1].mean():.3f}" and rows[3][4] == f"{0.8 * base0[:, -1].mean():.3f}"
+    assert rows[2][5] == "-10.0 %" and "contains 0" not in rows[2][6] and rows[3][5] == "-20.0 %"
     # and the physics reference first in the curve, budget and buffer tables too (a value in each of its columns)
-    rows = {"Converged": "| - | 4.900 | - | - |", "Budget": "| 4.900 | - | - | - | - | - | - |", "Buffer": "| 4.900 | 4.900 |"}
+    rows = {"Converged": "| - | 4.900 | - | - |", "Budget": "| 4.900 | - | - | - | - | - | - |"}
     for table, row in rows.items():
         lines = text.split(f"### {table}")[1].split("###")[0].splitlines()
         below_header = lines[next(i for i, line in enumerate(lines) if line.startswith("|---")) + 1]

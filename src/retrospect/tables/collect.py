@@ -266,15 +266,14 @@ def hidden_budget_table(title: str, recs: list[dict], refs: list[dict], hidden: 
                               "frozen predictor's output, no error feedback).", ""])  # fmt: skip
 
 
-def buffer_table(title: str, recs: list[dict], refs: list[dict]) -> str:
-    heads = sorted({r["head"] for r in recs if r["head"] != "none"}, key=figures.head_rank)
-    sizes = sorted({r["B"] for r in recs if r["head"] != "none"})
-    lines = [f"### {title}", "", "| model | " + " | ".join(f"B={b}" for b in sizes) + " |", "|---|" + "---|" * len(sizes),
-             *physics_rows(refs, len(sizes) + 1, repeat=True)]  # fmt: skip
-    for h in heads:
-        row = {b: _pm([r["minADE"][-1] for r in recs if r["head"] == h and r["B"] == b] or [float("nan")]) for b in sizes}
-        lines.append(f"| {head_label(h)} | " + " | ".join(row[b] if row[b] != "nan" else "-" for b in sizes) + " |")
-    return "\n".join(lines + [""])
+def buffer_runs(recs: list[dict], borrowed: list[dict]) -> tuple[list[dict], list[dict]]:
+    """The buffer ablation's runs with, from the borrowed sweeps, the same heads at the B it lacks; and the baselines.
+    Only the ablation's seeds: each row is paired with the baseline it was trained on."""
+    seeds = {r.get("seed", 0) for r in recs}
+    mine = [r for r in borrowed if r.get("seed", 0) in seeds and not r.get("memory")]
+    sizes, ablated = {r["B"] for r in recs}, {r["head"] for r in recs}
+    heads = recs + [r for r in mine if r["head"] in ablated and r["B"] not in sizes]
+    return heads, [r for r in mine if is_baseline(r)]
 
 
 def repeats_of(sweep: str, recs: list[dict], pool: list[dict]) -> str:
@@ -329,9 +328,10 @@ def collect_tables(results_dir: Path, sweeps: dict | None = None, caption: str =
                 parts.append(drivers_table(f"What the gain follows: each validation target's hidden driver ({d}, seed 0)",
                                            shown, path, command))  # fmt: skip
         elif kind == "buffer":
-            full = recs + [r for r in borrowed if r["head"] != "none" and r["B"] not in {x["B"] for x in recs}]
-            parts.append(buffer_table(title, full, _refs(physics, recs)))
-            figures.plot_buffer(full, [r for r in borrowed if r["head"] == "none"], fig_dir / f"{d}.png", title)
+            heads, base = buffer_runs(recs, borrowed)
+            rows = _refs(physics, recs) + base + heads
+            parts.append(main_table(title, rows, rows))
+            figures.plot_buffer(heads, base, fig_dir / f"{d}.png", title)
         else:
             refs = _refs(physics, recs)
             shown = recs + [r for r in borrowed if is_baseline(r) and not any(is_baseline(x) for x in recs)
