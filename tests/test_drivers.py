@@ -40,11 +40,11 @@ def drivers_frame(vehicles: int = 100, recordings: int = 4, seed: int = 0) -> pd
 
 
 def write_run(root: Path, name: str, head: str, ids: np.ndarray, final: np.ndarray, sweep: str = "budget",
-              predictor_epochs: int | None = 1) -> Path:  # fmt: skip
+              predictor_epochs: int | None = 1, seed: int = 0) -> Path:  # fmt: skip
     d = root / sweep / name
     d.mkdir(parents=True)
     errors = np.stack([final * 1.2, final * 1.1, final], -1).astype(np.float32)
-    rec = {"dataset": "sumo", "head": head, "model": "LAformer", "K": 5, "B": 6, "R": 3, "split": "val", "seed": 0,
+    rec = {"dataset": "sumo", "head": head, "model": "LAformer", "K": 5, "B": 6, "R": 3, "split": "val", "seed": seed,
            "agent_dropout": 0.0, "minADE": errors.mean(0).tolist(), "minFDE": [1.0, 2.0, 3.0], "MR": [0.5, 0.4, 0.3],
            "metric_conventions": {"min_criterion": "ADE"}}  # fmt: skip
     if predictor_epochs:
@@ -173,3 +173,24 @@ def test_a_main_table_with_repeats_asks_whether_an_agents_gain_comes_again_in_it
     assert row[1] == f"{gain.mean():.3f}" and row[2] == "**+1.00** [+1.00, +1.00]"
     assert abs(float(row[3].strip("*").split()[0])) < 0.3 and row[4].startswith("**")
     assert "over 100 agents with two windows" in section
+
+
+def test_a_main_table_with_seeds_says_whether_each_scenarios_error_and_gain_repeat_across_seeds(tmp_path):
+    ids = np.array([f"sumo/val/000/{v}@0" for v in range(300)])
+    rng = np.random.default_rng(5)
+    hard, helped = rng.gamma(4.0, 0.5, len(ids)), rng.uniform(0.0, 0.3, len(ids))  # per scenario, in every seed
+    for seed in (0, 1):
+        base = hard + rng.normal(0, 0.01, len(ids))
+        write_run(tmp_path, f"seed={seed}", "none", ids, base, sweep="converge", predictor_epochs=None, seed=seed)
+        write_run(tmp_path, f"head=ret_c,seed={seed}", "ret_c", ids, base - helped, sweep="main", seed=seed)
+        own = rng.uniform(0.0, 0.3, len(ids))  # Ret-S: a gain of this seed's own
+        write_run(tmp_path, f"head=ret_s,seed={seed}", "ret_s", ids, base - own, sweep="main", seed=seed)
+    sweeps = {"converge": {"train": [], "table": "curve", "title": "Converged"},
+              "main": {"train": [], "baseline_from": "converge", "title": "Main"}}  # fmt: skip
+    main = collect_tables(tmp_path, sweeps).read_text().split("### Main")[1]
+    note = next(line for line in main.splitlines() if line.startswith("Does a scenario's value repeat"))
+    cells = dict(part.split(" seeds 0-1 ") for part in note.split("excludes 0): ", 1)[1].rstrip(".").split("; "))
+    assert set(cells) == {"baseline error", "Ret-S gain", "Ret-C gain"}
+    assert cells["baseline error"].startswith("**+1.00**") and cells["Ret-C gain"].startswith("**+1.00**")
+    low, high = (float(v) for v in cells["Ret-S gain"].split("[")[1].rstrip("]").split(", "))
+    assert low < 0 < high and not cells["Ret-S gain"].startswith("**")

@@ -20,7 +20,7 @@ from omegaconf import OmegaConf
 
 from retrospect import heads
 from retrospect.tables import figures
-from retrospect.tables.drivers import DRIVERS_FILE, drivers_table, repeats_table
+from retrospect.tables.drivers import DRIVERS_FILE, drivers_table, repeats_table, seed_agreement
 from retrospect.tables.stats import Interval, bootstrap_interval, change_of_differences, mean_std, paired_differences
 
 
@@ -128,6 +128,8 @@ def main_table(title: str, recs: list[dict], pool: list[dict], reference: list[d
         if memory and head != "none" and not physics:
             notes.append(memory_note(head, memory, runs, recs))
     first = next((r for r in recs if not r.get("physics")), recs[0])
+    if reference is None and not first.get("blank_buffer"):
+        notes.append(seed_note(group(recs), pool))
     conv = first.get("metric_conventions", {})
     dropout = f"{first.get('agent_dropout', 0.0)} ({first.get('agent_dropout_select', 'random')})"
     if missed := next((r["agents_missed"] for r in recs if r.get("agents_missed")), None):  # the same for every model
@@ -141,6 +143,15 @@ def main_table(title: str, recs: list[dict], pool: list[dict], reference: list[d
               + f"; metric conventions {conv}. Mean ± std over seeds; the interval is a paired bootstrap (2,000 "
               "resamples of the validation scenarios) of the final-step minADE difference to the baseline."]  # fmt: skip
     return "\n".join(lines + [n for n in notes if n] + [""])
+
+
+def seed_note(groups: dict[tuple, list[dict]], pool: list[dict]) -> str:
+    """Whether the per-scenario error and gain of a table repeat across training seeds (tables/drivers.py), for its
+    heads of one configuration each (no memory, one B)."""
+    heads = [(key[2], runs) for key, runs in groups.items() if not key[0] and key[2] != "none" and not key[5]]
+    names = [h for h, _ in heads]
+    single = {h: runs for h, runs in heads if names.count(h) == 1}
+    return seed_agreement(baseline_of(next(iter(single.values())), pool), single) if single else ""
 
 
 def memory_note(head: str, memory: int, runs: list[dict], recs: list[dict]) -> str:

@@ -11,11 +11,15 @@ drivers=<file>``: one row per validation sample):
   against pairs of windows of two different vehicles of the same network (the control), and their difference with
   a paired interval. A correction of the driver's own habits repeats in the driver's next window; one of the
   situation does not.
+
+And for any table with several training seeds, whether a scenario's gain repeats across seeds (``seed_agreement``):
+a gain that belongs to the scenario repeats; one that belongs to the trained predictor's own errors need not.
 """
 
 from __future__ import annotations
 
 from collections import defaultdict
+from itertools import combinations
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +30,7 @@ from retrospect.errors import RetrospectError
 from retrospect.tables import figures
 from retrospect.tables.stats import (
     Interval,
+    PairingError,
     load_per_scenario,
     rank_correlation_difference_interval,
     rank_correlation_interval,
@@ -191,3 +196,30 @@ def drivers_table(title: str, recs: list[dict], drivers_path: Path, data_command
             scenarios = len(values)
             used = int(pairs_among(values.index, pairs).sum())
     return "\n".join(lines + ["", _caption(scenarios, used, traits=True), ""])
+
+
+def seed_agreement(base: list[dict], head_runs: dict[str, list[dict]]) -> str:
+    """Per scenario, the baseline's final-step error and each head's gain over its own seed's baseline, rank
+    correlated between each two training seeds (a note below a main table); '' with fewer than two seeds."""
+    by_seed = {}
+    for b in sorted(base, key=lambda r: r.get("seed", 0)):
+        seed = b.get("seed", 0)
+        rows = gain_rows(b, {h: r for h, runs in head_runs.items() for r in runs if r.get("seed", 0) == seed})
+        if rows:
+            by_seed[seed] = dict(rows)
+    if len(by_seed) < 2:
+        return ""
+    parts = []
+    for what in by_seed[min(by_seed)]:
+        cells = []
+        for one, two in combinations(sorted(by_seed), 2):
+            if what in by_seed[one] and what in by_seed[two]:
+                x, y = by_seed[one][what], by_seed[two][what]
+                if not x.index.equals(y.index):
+                    raise PairingError(f"seeds {one} and {two} of {what} were evaluated on different scenarios; "
+                                       "compare runs on the same data and split")  # fmt: skip
+                cells.append(f"seeds {one}-{two} {_cell(rank_correlation_interval(x.to_numpy(), y.to_numpy()))}")
+        if cells:
+            parts.append(f"{what} " + ", ".join(cells))
+    return ("\nDoes a scenario's value repeat across training seeds? Spearman's ρ between seeds over the validation "
+            "scenarios, 95 % bootstrap interval (bold: it excludes 0): " + "; ".join(parts) + ".")
