@@ -1,0 +1,4 @@
+- experiment=sumo_converge
+- seed=2
+- resume=true
+- trainer.enable_progress_bar=false
