@@ -1,0 +1,4 @@
+- data=sumo
+- ckpt_path='/work/persist/tables/full/main/head=ret_c,seed=2/checkpoints/epoch019.ckpt'
+- eval.blank_buffer=true
+- seed=2
