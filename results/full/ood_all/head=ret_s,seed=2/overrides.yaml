@@ -1,0 +1,4 @@
+- data=sumo
+- ckpt_path='/work/persist/tables/full/main/head=ret_s,seed=2/checkpoints/epoch019.ckpt'
+- eval.agent_dropout=1.0
+- seed=2

@@ -1,0 +1,4 @@
+- data=sumo
+- ckpt_path='/work/persist/tables/full/converge/seed=2/checkpoints/epoch012.ckpt'
+- eval.agent_dropout=1.0
+- seed=2

@@ -1,0 +1,4 @@
+- data=sumo
+- ckpt_path='/work/persist/tables/full/main/head=ret_s,seed=2/checkpoints/epoch019.ckpt'
+- eval=ood_leader
+- seed=2
