@@ -188,13 +188,13 @@ def recovery_note(head: str, runs: list[dict], base: list[dict], reference: list
             f"degradation{avoided}.")  # fmt: skip
 
 
-def physics_rows(refs: list[dict], columns: int, at: int = 1, repeat: bool = False) -> list[str]:
+def physics_rows(refs: list[dict], columns: int, at: int = 1) -> list[str]:
     """The physics references as the first rows of a table of ``columns`` columns: the label, then the final-step
-    minADE in column ``at`` (``repeat``: in every value column, for tables whose columns the reference ignores)."""
+    minADE in column ``at``."""
     rows = []
     for r in refs:
         value = f"{r['minADE'][-1]:.3f}"
-        cells = [value if repeat or i == at else "-" for i in range(1, columns)]
+        cells = [value if i == at else "-" for i in range(1, columns)]
         rows.append(f"| physics: {figures.physics_label(r)} | " + " | ".join(cells) + " |")
     return rows
 
