@@ -114,20 +114,25 @@ def test_the_published_record_names_a_sweeps_jobs_without_the_run_directories(tm
         plan_sweep("main", {"train": ["head=ret_c"], "of": "converge"}, [0], [], [], Runs(record))
 
 
-def test_a_run_published_again_with_other_numbers_is_reported(tmp_path, caplog):
-    from retrospect.tables.runner import publish
+def test_a_run_made_again_with_other_numbers_replaces_its_record_and_its_readers_turn_stale(tmp_path, caplog):
+    from retrospect.tables.runner import on_record, publish
 
     out, results = tmp_path / "out", tmp_path / "results"
     run = write_run(out, "main", "head=ret_c,seed=0", "ret_c", [1.0, 0.9, 0.8])
     publish(run, out, results)
+    reader = Job("eval", "ood", "head=ret_c,seed=0", source="main/head=ret_c,seed=0")
+    publish(write_run(out, "ood", reader.name, "ret_c", [1.1, 1.0, 0.9]), out, results, source=reader.source)
     record = results / "main" / "head=ret_c,seed=0" / "metrics.json"
+    with caplog.at_level("WARNING", logger="retrospect.tables"):
+        publish(run, out, results, keep_record=True)  # made again for its checkpoints, the same numbers: kept
+    assert not caplog.text and on_record(reader, results)
     (run / "metrics.json").write_text((run / "metrics.json").read_text().replace("0.8", "0.7"))
     with caplog.at_level("WARNING", logger="retrospect.tables"):
-        publish(run, out, results, keep_record=True)  # made again for its checkpoints: compared, record kept
-    assert "reran with other numbers than its record: minADE [1.0, 0.9, 0.7], was [1.0, 0.9, 0.8]" in caplog.text
-    assert json.loads(record.read_text())["minADE"][-1] == 0.8
-    publish(run, out, results)
+        publish(run, out, results, keep_record=True)  # other numbers: its readers read these checkpoints now
+    assert ("reran with other numbers than its record: minADE [1.0, 0.9, 0.7], was [1.0, 0.9, 0.8]; the record is "
+            "replaced and the records that read it are made anew") in caplog.text
     assert json.loads(record.read_text())["minADE"][-1] == 0.7
+    assert not on_record(reader, results)  # its OOD evaluation read the run that is no longer on record
 
 
 def test_a_record_made_from_an_earlier_run_of_its_source_is_stale(tmp_path):

@@ -57,7 +57,7 @@ class Job:
     overrides: list[str] = field(default_factory=list)
     threads: int = 1  # torch threads (OMP_NUM_THREADS)
     source: str = ""  # the run whose checkpoint it reads (its key): the predictor it starts from, or the run it evaluates
-    again: bool = False  # on record, run again only for its checkpoints: the record stays as it is
+    again: bool = False  # on record, run again only for its checkpoints: the record stays if its numbers agree
     partial: int = 0  # run again only this many epochs, the ladder rungs its readers need: not the record's numbers
     reads_epochs: int | None = None  # the epochs of its source's ladder it reads (a rung, from_epoch); None: the best
 

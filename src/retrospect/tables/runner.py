@@ -132,17 +132,19 @@ def on_record(job: Job, results_dir: Path) -> bool:
 
 def publish(run_dir: Path, out_dir: Path, results_dir: Path, keep_record: bool = False, source: str = "") -> Path:
     """Copy a finished run's small files to ``results_dir`` under the same relative path, with the fingerprint of the
-    ``source`` run it read (``source.json``); with ``keep_record`` (a run made again for its checkpoints) only compare
-    its numbers with the record's."""
+    ``source`` run it read (``source.json``). With ``keep_record`` (a run made again for its checkpoints) a record
+    with the same numbers stays; one with other numbers is replaced, since its readers now read this run's
+    checkpoints: the records made from the old one are then stale (``on_record``) and are made anew."""
     target = results_dir / run_dir.relative_to(out_dir)
     if (target / "metrics.json").is_file():  # run again on a new machine: the record should not change
         before, now = (json.loads((d / "metrics.json").read_text())["minADE"] for d in (target, run_dir))
-        if before != now:
-            log.warning("%s reran with other numbers than its record: minADE %s, was %s", run_dir, now, before)
-        if keep_record:
-            if before == now and not (target / "source.json").is_file():  # the same numbers: read the same source
+        if before == now and keep_record:
+            if not (target / "source.json").is_file():  # the same numbers: read the same source
                 stamp_source(target, results_dir, source)
             return target
+        if before != now:
+            log.warning("%s reran with other numbers than its record: minADE %s, was %s; the record is replaced%s",
+                        run_dir, now, before, " and the records that read it are made anew" if keep_record else "")
     target.mkdir(parents=True, exist_ok=True)
     for path, name in PUBLISHED.items():
         if (run_dir / path).is_file():

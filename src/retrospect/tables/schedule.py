@@ -10,8 +10,9 @@ finish, then the failures are raised together.
 A machine keeps its run directories only for a while; the published record (``results_dir``, tracked) stays. So a
 job on record is not run again, unless a job that still has to run reads its checkpoints: then it runs again
 (``plan.run_again``: a training up to its best epoch, or only up to the ladder rungs its readers need), keeping its
-record (the same seed, code and threads give the same numbers; ``publish`` says if they differ). A job on record
-whose source run is made anew is stale: it is made anew too and replaces its record (``settled``).
+record (the same seed, code and threads give the same numbers; where they differ, ``publish`` says so and replaces
+the record). A job on record whose source run is made anew is stale: it is made anew too and replaces its record
+(``settled``).
 """
 
 from __future__ import annotations
