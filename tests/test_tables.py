@@ -115,7 +115,7 @@ def test_the_published_record_names_a_sweeps_jobs_without_the_run_directories(tm
 
 
 def test_a_run_made_again_with_other_numbers_replaces_its_record_and_its_readers_turn_stale(tmp_path, caplog):
-    from retrospect.tables.runner import on_record, publish
+    from retrospect.tables.runner import on_record, publish, stale_records
 
     out, results = tmp_path / "out", tmp_path / "results"
     run = write_run(out, "main", "head=ret_c,seed=0", "ret_c", [1.0, 0.9, 0.8])
@@ -133,6 +133,8 @@ def test_a_run_made_again_with_other_numbers_replaces_its_record_and_its_readers
             "replaced and the records that read it are made anew") in caplog.text
     assert json.loads(record.read_text())["minADE"][-1] == 0.7
     assert not on_record(reader, results)  # its OOD evaluation read the run that is no longer on record
+    assert stale_records(results) == ["ood/head=ret_c,seed=0"]
+    assert "**Stale**: `ood/head=ret_c,seed=0` read an earlier run" in collect_tables(results).read_text()
 
 
 def test_a_record_made_from_an_earlier_run_of_its_source_is_stale(tmp_path):

@@ -21,6 +21,7 @@ from omegaconf import OmegaConf
 from retrospect import heads
 from retrospect.tables import figures
 from retrospect.tables.drivers import DRIVERS_FILE, drivers_table, repeats_table, seed_agreement
+from retrospect.tables.runner import stale_records
 from retrospect.tables.stats import Interval, bootstrap_interval, change_of_differences, mean_std, paired_differences
 
 
@@ -312,6 +313,9 @@ def collect_tables(results_dir: Path, sweeps: dict | None = None, caption: str =
     shown = shown.relative_to(Path.cwd()) if shown.is_relative_to(Path.cwd()) else shown  # the same on every clone
     parts = ["# Results", "", f"Collected from `{shown}` by `python -m retrospect.tables stage=collect`."
              + (f" {caption}" if caption else ""), ""]  # fmt: skip
+    if stale := stale_records(results_dir):  # their rows compare runs of two lineages until they are made anew
+        parts += [f"**Stale**: {', '.join(f'`{k}`' for k in stale)} read an earlier run of their source than the one "
+                  "on record; `python -m retrospect.tables stage=run` makes them anew.", ""]
     order = [d for d in specs if d in records] + sorted(d for d in records if d not in specs)
     fig_dir = results_dir / "figures"
     fig_dir.mkdir(exist_ok=True)

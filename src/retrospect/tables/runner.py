@@ -130,6 +130,17 @@ def on_record(job: Job, results_dir: Path) -> bool:
     return json.loads(read.read_text()).get("fingerprint") == fingerprint(results_dir, job.source)
 
 
+def stale_records(results_dir: Path) -> list[str]:
+    """The records under ``results_dir`` made from an earlier run of their source than the one on record now (a
+    source made again with other numbers replaced its record): ``stage=run`` makes them anew."""
+    stale = []
+    for read in sorted(results_dir.glob("*/*/source.json")):
+        stamp = json.loads(read.read_text())
+        if stamp.get("fingerprint") != fingerprint(results_dir, stamp.get("run", "")):
+            stale.append(str(read.parent.relative_to(results_dir)))
+    return stale
+
+
 def publish(run_dir: Path, out_dir: Path, results_dir: Path, keep_record: bool = False, source: str = "") -> Path:
     """Copy a finished run's small files to ``results_dir`` under the same relative path, with the fingerprint of the
     ``source`` run it read (``source.json``). With ``keep_record`` (a run made again for its checkpoints) a record
