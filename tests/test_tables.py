@@ -339,6 +339,9 @@ def test_every_table_kind_with_seeds_intervals_and_physics_rows(tmp_path):
                                                   ("| Ret-C", "6", "1")]  # fmt: skip
     assert rows[1][4] == f"{base0[:, -1].mean():.3f}" and rows[3][4] == f"{0.8 * base0[:, -1].mean():.3f}"
     assert rows[2][5] == "-10.0 %" and "contains 0" not in rows[2][6] and rows[3][5] == "-20.0 %"
+    longer = f"the next shorter one (paired, final-step minADE, m): B=1 -> 6 {-0.1 * base0[:, -1].mean():+.3f} ["
+    assert longer in buffer
+    assert "Training seed 0 (mean" in buffer and "Training seeds 0, 1, 2 (mean" in main  # which seeds, not just how many
     # and the physics reference first in the curve, budget and buffer tables too (a value in each of its columns)
     rows = {"Converged": "| - | 4.900 | - | - |", "Budget": "| 4.900 | - | - | - | - | - | - |"}
     for table, row in rows.items():

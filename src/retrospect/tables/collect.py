@@ -138,10 +138,12 @@ def main_table(title: str, recs: list[dict], pool: list[dict], reference: list[d
                     f"({100 * missed['agents_missed'] / max(missed['agents'], 1):.1f} %), in "
                     f"{missed['rollouts_missing_agents']:,} of {missed['rollouts']:,} rollouts")  # fmt: skip
     epochs = sorted({r.get("predictor_epochs") for r in recs if r.get("predictor_epochs") and not r.get("physics")})
+    seeds = sorted({r.get("seed", 0) for r in recs if not r.get("physics")})
     lines += ["", f"Data `{first['dataset']}`, split `val`, agent dropout {dropout}"
               + (", buffer hidden (diagnostic)" if first.get("blank_buffer") else "")
               + (f"; predictor trained {', '.join(map(str, epochs))} epochs" if epochs else "")
-              + f"; metric conventions {conv}. Mean ± std over seeds; the interval is a paired bootstrap (2,000 "
+              + f"; metric conventions {conv}. Training seed{'s' * (len(seeds) > 1)} {', '.join(map(str, seeds))} "
+              "(mean ± std over seeds); the interval is a paired bootstrap (2,000 "
               "resamples of the validation scenarios) of the final-step minADE difference to the baseline."]  # fmt: skip
     return "\n".join(lines + [n for n in notes if n] + [""])
 
@@ -288,6 +290,22 @@ def buffer_runs(recs: list[dict], borrowed: list[dict]) -> tuple[list[dict], lis
     return heads, [r for r in mine if is_baseline(r)]
 
 
+def longer_buffer_note(heads: list[dict]) -> str:
+    """Per head, what each buffer length adds to the next shorter one: paired over the validation scenarios, the same
+    seeds (the paper's Table III reads the gains between lengths: most recent errors are most informative)."""
+    lines = []
+    for head in sorted({r["head"] for r in heads}, key=figures.head_rank):
+        by_b = defaultdict(list)
+        for r in heads:
+            if r["head"] == head and not r.get("blank_buffer"):
+                by_b[r["B"]].append(r)
+        steps = [(a, b, difference_interval(by_b[b], by_b[a])) for a, b in zip(sorted(by_b), sorted(by_b)[1:])]
+        if cells := [f"B={a} -> {b} {interval_text(iv)}" for a, b, iv in steps if iv is not None]:
+            lines.append(f"\n{head_label(head)}, each buffer length against the next shorter one (paired, final-step "
+                         f"minADE, m): {'; '.join(cells)}.")
+    return "\n".join(lines)
+
+
 def repeats_of(sweep: str, recs: list[dict], pool: list[dict]) -> str:
     """The same-agent test (tables/drivers.py) of a table's heads against their baseline, for its first seed."""
     heads = [r for r in recs if not is_baseline(r) and not r.get("physics") and not r.get("memory")]
@@ -345,7 +363,7 @@ def collect_tables(results_dir: Path, sweeps: dict | None = None, caption: str =
         elif kind == "buffer":
             heads, base = buffer_runs(recs, borrowed)
             rows = _refs(physics, recs) + base + heads
-            parts.append(main_table(title, rows, rows))
+            parts.append(main_table(title, rows, rows) + longer_buffer_note(heads))
             figures.plot_buffer(heads, base, fig_dir / f"{d}.png", title)
         else:
             refs = _refs(physics, recs)
