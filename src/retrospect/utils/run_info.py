@@ -12,13 +12,21 @@ from retrospect.config.schema import project_root
 _PACKAGES = ("retrospect", "torch", "lightning", "hydra-core", "torchmetrics", "numpy", "eclipse-sumo")
 
 
+#: Holds the commit in a tree exported by ``git archive`` (.gitattributes: export-subst); in a checkout, the template.
+ARCHIVED_REVISION = Path(__file__).resolve().parents[1] / "archived_revision.txt"
+
+
 def git_sha() -> str | None:
+    """The commit of the code that runs: of the checkout, else the one ``git archive`` wrote into a snapshot."""
     try:
         out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=project_root(), capture_output=True, text=True,
                              timeout=5)  # fmt: skip
-        return out.stdout.strip() or None
+        if sha := out.stdout.strip():
+            return sha
     except (OSError, subprocess.SubprocessError):
-        return None
+        pass
+    archived = ARCHIVED_REVISION.read_text().strip() if ARCHIVED_REVISION.is_file() else ""
+    return archived if archived and not archived.startswith("$Format") else None
 
 
 def package_versions() -> dict[str, str]:
