@@ -455,6 +455,21 @@ def test_a_head_has_one_colour_in_both_panels_of_the_budget_figure(tmp_path, mon
     assert right["Ret-C (buffer hidden)"] == right["Ret-C"]  # the same head, dashed
 
 
+def test_the_buffer_figure_draws_a_physics_reference_near_its_scale_and_names_a_far_one_with_its_value(tmp_path, monkeypatch):
+    from retrospect.tables import figures
+
+    captured = []
+    monkeypatch.setattr(figures, "_save", lambda fig, axes, path, title, legend_at: captured.extend(axes))
+    heads = [{"head": "ret_c", "B": b, "minADE": [v]} for b, v in ((1, 0.95), (2, 0.9), (6, 0.85))]
+    physics = [{"run_dir": f"/r/physics/model={m}", "K": k, "minADE": [v]} for m, k, v in
+               (("constant_velocity", 1, 4.8), ("physics_fan", 5, 1.05))]  # fmt: skip
+    figures.plot_buffer(heads, [{"head": "none", "minADE": [1.0]}], physics, tmp_path / "buffer.png", "buffer")
+    (ax,) = captured
+    drawn = {line.get_label(): list(line.get_ydata()) for line in ax.get_lines()}
+    assert drawn["Ret-C"] == [0.95, 0.9, 0.85] and drawn["physics_fan (K=5)"] == [1.05, 1.05]
+    assert drawn["constant_velocity (K=1): 4.800 (off the scale)"] == []  # in the legend, not on the axes
+
+
 def test_the_per_step_figure_draws_each_model_over_its_baseline_beside_the_absolute_errors(tmp_path, monkeypatch):
     from retrospect.tables import figures
 

@@ -364,7 +364,7 @@ def collect_tables(results_dir: Path, sweeps: dict | None = None, caption: str =
             heads, base = buffer_runs(recs, borrowed)
             rows = _refs(physics, recs) + base + heads
             parts.append(main_table(title, rows, rows) + longer_buffer_note(heads))
-            figures.plot_buffer(heads, base, fig_dir / f"{d}.png", title)
+            figures.plot_buffer(heads, base, _refs(physics, recs), fig_dir / f"{d}.png", title)
         else:
             refs = _refs(physics, recs)
             shown = recs + [r for r in borrowed if is_baseline(r) and not any(is_baseline(x) for x in recs)

@@ -43,11 +43,11 @@ def _figure(ncols: int = 1) -> tuple[Figure, list]:
     return fig, [fig.add_subplot(1, ncols, i + 1) for i in range(ncols)]
 
 
-def _save(fig: Figure, axes: list, path: Path, title: str) -> None:
+def _save(fig: Figure, axes: list, path: Path, title: str, legend_at: str = "best") -> None:
     for ax in axes:
         ax.grid(alpha=0.3)
         if ax.get_legend_handles_labels()[0]:
-            ax.legend(fontsize=8)
+            ax.legend(fontsize=8, loc=legend_at)
     fig.suptitle("\n".join(textwrap.wrap(title, 75 * len(axes))[:2]), fontsize=9)  # two lines fit the figure
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -157,8 +157,9 @@ def plot_budget(recs: list[dict], physics: list[dict], path: Path, title: str, h
     _save(fig, [left, right], path, title)
 
 
-def plot_buffer(recs: list[dict], baselines: list[dict], path: Path, title: str) -> None:
-    """Final-step minADE against the buffer length B for each head, the baseline as a line."""
+def plot_buffer(recs: list[dict], baselines: list[dict], physics: list[dict], path: Path, title: str) -> None:
+    """Final-step minADE against the buffer length B for each head, the baseline and the physics references as lines
+    (a reference far above the rest only in the legend, with its value: drawn, it would flatten the differences)."""
     fig, (ax,) = _figure()
     for h in sorted({r["head"] for r in recs if r["head"] != "none"}, key=head_rank):
         by_b: dict[int, list[float]] = defaultdict(list)
@@ -169,6 +170,13 @@ def plot_buffer(recs: list[dict], baselines: list[dict], path: Path, title: str)
         ax.plot(bs, [sum(by_b[b]) / len(by_b[b]) for b in bs], marker="o", color=color(h), label=label(h))
     if baselines:
         ax.axhline(sum(r["minADE"][-1] for r in baselines) / len(baselines), color="k", ls=":", label="baseline")
+    low, high = ax.get_ylim()
+    for i, r in enumerate(physics):
+        style, value = physics_style(r, i), r["minADE"][-1]
+        if value <= high + (high - low):  # near enough to draw without flattening the rest
+            ax.axhline(value, **style)
+        else:
+            ax.plot([], [], **{**style, "label": f"{style['label']}: {value:.3f} (off the scale)"})
     ax.set_xlabel("buffer length B")
     ax.set_ylabel("val minADE, final step (m)")
-    _save(fig, [ax], path, title)
+    _save(fig, [ax], path, title, legend_at="center right")  # the heads fall to the right, below the baseline
