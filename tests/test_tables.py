@@ -115,7 +115,8 @@ def test_the_published_record_names_a_sweeps_jobs_without_the_run_directories(tm
 
 
 def test_a_run_made_again_with_other_numbers_replaces_its_record_and_its_readers_turn_stale(tmp_path, caplog):
-    from retrospect.tables.runner import on_record, publish, stale_records
+    from retrospect.tables.record import on_record, stale_records
+    from retrospect.tables.runner import publish
 
     out, results = tmp_path / "out", tmp_path / "results"
     run = write_run(out, "main", "head=ret_c,seed=0", "ret_c", [1.0, 0.9, 0.8])
@@ -138,7 +139,8 @@ def test_a_run_made_again_with_other_numbers_replaces_its_record_and_its_readers
 
 
 def test_a_record_made_from_an_earlier_run_of_its_source_is_stale(tmp_path):
-    from retrospect.tables.runner import on_record, publish
+    from retrospect.tables.record import on_record
+    from retrospect.tables.runner import publish
 
     results, machines = tmp_path / "results", iter(range(10))
 

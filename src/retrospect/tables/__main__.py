@@ -21,7 +21,8 @@ from retrospect.config.schema import project_root, register_configs
 from retrospect.tables.collect import collect_tables
 from retrospect.tables.job_server import JobServer
 from retrospect.tables.plan import Job, PlanError, Runs, plan_sweep, run_again, run_seed
-from retrospect.tables.runner import on_record, progress, publish, run_job, write_drivers
+from retrospect.tables.record import on_record
+from retrospect.tables.runner import progress, publish, run_job, write_drivers
 from retrospect.tables.schedule import run_sweeps, status
 
 log = logging.getLogger("retrospect.tables")

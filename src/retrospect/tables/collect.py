@@ -21,7 +21,7 @@ from omegaconf import OmegaConf
 from retrospect import heads
 from retrospect.tables import figures
 from retrospect.tables.drivers import DRIVERS_FILE, drivers_table, repeats_table, seed_agreement
-from retrospect.tables.runner import stale_records
+from retrospect.tables.record import stale_records
 from retrospect.tables.stats import Interval, bootstrap_interval, change_of_differences, mean_std, paired_differences
 
 

@@ -10,7 +10,6 @@ from an earlier run of its source is stale).
 
 from __future__ import annotations
 
-import hashlib
 import json
 import logging
 import os
@@ -25,6 +24,7 @@ from retrospect.config.schema import project_root
 from retrospect.tables.drivers import DRIVERS_FILE, drivers_arguments
 from retrospect.tables.job_server import JobServer
 from retrospect.tables.plan import PARTIAL_METRICS, Job
+from retrospect.tables.record import stamp_source
 from retrospect.utils.csv_log import read_csv_log
 
 log = logging.getLogger("retrospect.tables")
@@ -111,36 +111,6 @@ def progress(job: Job, out_dir: Path) -> str:
     return f"resumes after epoch {int(last['epoch']) + 1}, val/minADE {last['val/minADE']:.3f}"
 
 
-def fingerprint(results_dir: Path, key: str) -> str | None:
-    """What identifies the published run ``key``: a hash of its numbers (a run made anew under the same name differs)."""
-    metrics = results_dir / key / "metrics.json"
-    if not metrics.is_file():
-        return None
-    return hashlib.sha256(json.dumps(json.loads(metrics.read_text())["minADE"]).encode()).hexdigest()[:16]
-
-
-def on_record(job: Job, results_dir: Path) -> bool:
-    """Published, and made from the run of its source that is on record now: a record made from an earlier run of
-    the same name (a baseline trained anew since) is stale. Records without ``source.json`` cannot tell: kept."""
-    if not job.finished(results_dir):
-        return False
-    read = job.run_dir(results_dir) / "source.json"
-    if not job.source or not read.is_file():
-        return True
-    return json.loads(read.read_text()).get("fingerprint") == fingerprint(results_dir, job.source)
-
-
-def stale_records(results_dir: Path) -> list[str]:
-    """The records under ``results_dir`` made from an earlier run of their source than the one on record now (a
-    source made again with other numbers replaced its record): ``stage=run`` makes them anew."""
-    stale = []
-    for read in sorted(results_dir.glob("*/*/source.json")):
-        stamp = json.loads(read.read_text())
-        if stamp.get("fingerprint") != fingerprint(results_dir, stamp.get("run", "")):
-            stale.append(str(read.parent.relative_to(results_dir)))
-    return stale
-
-
 def publish(run_dir: Path, out_dir: Path, results_dir: Path, keep_record: bool = False, source: str = "") -> Path:
     """Copy a finished run's small files to ``results_dir`` under the same relative path, with the fingerprint of the
     ``source`` run it read (``source.json``). With ``keep_record`` (a run made again for its checkpoints) a record
@@ -155,7 +125,7 @@ def publish(run_dir: Path, out_dir: Path, results_dir: Path, keep_record: bool =
             return target
         if before != now:
             log.warning("%s reran with other numbers than its record: minADE %s, was %s; the record is replaced%s",
-                        run_dir, now, before, " and the records that read it are made anew" if keep_record else "")
+                        run_dir, now, before, " and the records that read it are made anew" if keep_record else "")  # fmt: skip
     target.mkdir(parents=True, exist_ok=True)
     for path, name in PUBLISHED.items():
         if (run_dir / path).is_file():
@@ -165,9 +135,3 @@ def publish(run_dir: Path, out_dir: Path, results_dir: Path, keep_record: bool =
         curve.to_csv(target / "curve.csv", index=False)
     stamp_source(target, results_dir, source)
     return target
-
-
-def stamp_source(target: Path, results_dir: Path, source: str) -> None:
-    """Write which run the record ``target`` read (``source.json``), if it read one that is on record."""
-    if source and (stamp := fingerprint(results_dir, source)):
-        (target / "source.json").write_text(json.dumps({"run": source, "fingerprint": stamp}) + "\n")
