@@ -66,11 +66,11 @@ sweeps:
     baseline_from: [budget, converge, main, blank]  # the rungs' baselines and heads; the converged rung from main/blank
     title: "Diagnostic: the budget heads with the error buffer hidden (what is left is refinement of the frozen predictor)"
   buffer:
-    train: ["experiment=sumo_retro", "head=ret_c", "B=1,2,4"]
+    train: ["experiment=sumo_retro", "head=ret_s,ret_c", "B=1,2,4"]
     of: converge
     baseline_from: [main, converge]
     table: buffer
-    title: "Buffer length ablation (paper Table III): Ret-C on the converged frozen predictor, final-step minADE"
+    title: "Buffer length ablation (paper Table III): Ret-S and Ret-C on the converged frozen predictor, final-step minADE"
   one_stage:
     threads: 2  # a baseline's budget: within one session only with both cores
     train: ["experiment=sumo_converge", "head=ret_s,ret_c"]
