@@ -179,4 +179,6 @@ def plot_buffer(recs: list[dict], baselines: list[dict], physics: list[dict], pa
             ax.plot([], [], **{**style, "label": f"{style['label']}: {value:.3f} (off the scale)"})
     ax.set_xlabel("buffer length B")
     ax.set_ylabel("val minADE, final step (m)")
-    _save(fig, [ax], path, title, legend_at="center right")  # the heads fall to the right, below the baseline
+    low, high = ax.get_ylim()
+    ax.set_ylim(low, high + 0.7 * (high - low))  # room above every line for the legend
+    _save(fig, [ax], path, title, legend_at="upper right")
