@@ -344,6 +344,8 @@ def test_every_table_kind_with_seeds_intervals_and_physics_rows(tmp_path):
     longer = f"the next shorter one (paired, final-step minADE, m): B=1 -> 6 {-0.1 * base0[:, -1].mean():+.3f} ["
     assert longer in buffer
     assert "Training seed 0 (mean" in buffer and "Training seeds 0, 1, 2 (mean" in main  # which seeds, not just how many
+    assert "predictor trained 9 (seed 0), 9 (seed 1), 9 (seed 2) epochs" in main  # each seed's own budget
+    assert text.split("### Physics")[1].split("###")[0].rstrip().endswith("Nothing trained.")  # no seeds, no interval
     # and the physics reference first in the curve, budget and buffer tables too (a value in each of its columns)
     rows = {"Converged": "| - | 4.900 | - | - |", "Budget": "| 4.900 | - | - | - | - | - | - |"}
     for table, row in rows.items():

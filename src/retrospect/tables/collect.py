@@ -137,14 +137,19 @@ def main_table(title: str, recs: list[dict], pool: list[dict], reference: list[d
         dropout += (f": {missed['agents_missed']:,} of {missed['agents']:,} non-target agents missed "
                     f"({100 * missed['agents_missed'] / max(missed['agents'], 1):.1f} %), in "
                     f"{missed['rollouts_missing_agents']:,} of {missed['rollouts']:,} rollouts")  # fmt: skip
-    epochs = sorted({r.get("predictor_epochs") for r in recs if r.get("predictor_epochs") and not r.get("physics")})
-    seeds = sorted({r.get("seed", 0) for r in recs if not r.get("physics")})
+    trained = [r for r in recs if not r.get("physics")]
+    seeds = sorted({r.get("seed", 0) for r in trained})
+    epochs = {s: sorted({r["predictor_epochs"] for r in trained if r.get("seed", 0) == s and r.get("predictor_epochs")})
+              for s in seeds}  # fmt: skip
+    epochs_text = ", ".join(f"{'/'.join(map(str, e))} (seed {s})" if len(seeds) > 1 else "/".join(map(str, e))
+                            for s, e in epochs.items() if e)  # fmt: skip
+    seeds_text = (f" Training seed{'s' * (len(seeds) > 1)} {', '.join(map(str, seeds))} (mean ± std over seeds); the "
+                  "interval is a paired bootstrap (2,000 resamples of the validation scenarios) of the final-step "
+                  "minADE difference to the baseline." if seeds else " Nothing trained.")  # fmt: skip
     lines += ["", f"Data `{first['dataset']}`, split `val`, agent dropout {dropout}"
               + (", buffer hidden (diagnostic)" if first.get("blank_buffer") else "")
-              + (f"; predictor trained {', '.join(map(str, epochs))} epochs" if epochs else "")
-              + f"; metric conventions {conv}. Training seed{'s' * (len(seeds) > 1)} {', '.join(map(str, seeds))} "
-              "(mean ± std over seeds); the interval is a paired bootstrap (2,000 "
-              "resamples of the validation scenarios) of the final-step minADE difference to the baseline."]  # fmt: skip
+              + (f"; predictor trained {epochs_text} epochs" if epochs_text else "")
+              + f"; metric conventions {conv}." + seeds_text]
     return "\n".join(lines + [n for n in notes if n] + [""])
 
 
