@@ -265,3 +265,31 @@ def test_a_baseline_made_again_for_early_rungs_trains_only_as_far_as_they_read()
     # a reader of its best checkpoint (main) needs the whole run
     settlement = settled(graph, plan, lambda j: j.key in everything - {"budget/epochs=002", "main/head=ret_c"})
     assert settlement.needs == {"converge/seed=0": None}
+
+
+def test_a_unit_on_record_whose_source_is_made_again_with_other_numbers_is_made_anew_in_the_same_run():
+    # a new machine: budget's rung 2 is to run, so converge is made again for its checkpoints, and it ends with other
+    # numbers (another kind of CPU): its record is replaced and every record that read the old one turns stale while
+    # the plan runs, main and blank too, which were settled as on record at the start
+    sweeps = {"converge": {}, "main": {"of": "converge"}, "blank": {"eval": [], "of": "main"}, "budget": {"of": "converge"}}
+    names = {"converge": ["seed=0"], "main": ["head=ret_c < converge/seed=0", "head=ret_s < converge/seed=0"],
+             "blank": ["head=ret_c < main/head=ret_c"],
+             "budget": ["epochs=001 < converge/seed=0", "epochs=002 < converge/seed=0"]}  # fmt: skip
+    plan = jobs_of(names, {"blank": "eval"})
+    jobs = [j for sweep in names for j in plan(sweep, 0)]
+    record, lock = {j.key for j in jobs} - {"budget/epochs=002"}, threading.Lock()
+    rec = Recorder(0.01)
+
+    def publish(job: Job, run_dir: Path) -> None:  # replaces the record; its readers' records no longer match it
+        rec.publish(job, run_dir)
+        with lock:
+            record.add(job.key)
+            record.difference_update(j.key for j in jobs if j.source == job.key)
+
+    run_sweeps(sweeps, [0], plan, rec.run, publish, cores=2, plan_record=plan, on_record=lambda j: j.key in record)
+    assert sorted(rec.spans) == sorted(j.key for j in jobs)  # every reader of the new baseline, down to blank
+    assert record == {j.key for j in jobs}
+    # with the same numbers (its record kept) nothing that was on record runs
+    rec, record = Recorder(0.01), {j.key for j in jobs} - {"budget/epochs=002"}
+    run_sweeps(sweeps, [0], plan, rec.run, rec.publish, cores=2, plan_record=plan, on_record=lambda j: j.key in record)
+    assert sorted(rec.spans) == ["budget/epochs=002", "converge/seed=0"]

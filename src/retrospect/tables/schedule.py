@@ -12,7 +12,7 @@ job on record is not run again, unless a job that still has to run reads its che
 (``plan.run_again``: a training up to its best epoch, or only up to the ladder rungs its readers need), keeping its
 record (the same seed, code and threads give the same numbers; where they differ, ``publish`` says so and replaces
 the record). A job on record whose source run is made anew is stale: it is made anew too and replaces its record
-(``settled``).
+(``settled``); so is one whose source's record is replaced while the plan runs (checked when its unit starts).
 """
 
 from __future__ import annotations
@@ -271,8 +271,12 @@ def run_sweeps(sweeps: dict[str, dict], seeds: list[int], plan: Callable[[str, i
             if done[dep].exception() is not None:
                 raise SweepFailed(f"sweep '{name}' seed {seed} not run: sweep '{dep[0]}' seed {dep[1]} it depends on failed")
         if (name, seed) in settlement.done:
-            log.info("sweep %s, seed %d: on record", name, seed)
-            return
+            if all(map(on_record, plan_record(name, seed))):
+                log.info("sweep %s, seed %d: on record", name, seed)
+                return
+            # a source made again in this run replaced its record with other numbers: records that read it are stale
+            log.warning("sweep %s, seed %d: records turned stale in this run (a source was made again with other "
+                        "numbers): made anew", name, seed)  # fmt: skip
         planned = plan(name, seed)
         jobs = settlement.to_run((name, seed), planned, on_record, run_again)
         again, stale = sum(j.again for j in jobs), sum(on_record(j) and not j.again for j in jobs)
