@@ -12,6 +12,8 @@
 #   drivers: [data overrides]  the hidden driver of each validation target (SUMO), written by the data command into
 #                    the sweep's results: a budget table is followed by what its gain follows among the driver traits
 #   repeats: true    a main table is followed by whether each head's gain repeats in an agent's next window
+#   same_predictor: <sweep>  ... and by whether it repeats in that sweep's run of the same seed and head (a head
+#                    trained again with another head_seed on the same frozen predictor)
 #   table: main | curve | budget | buffer | physics; title; baseline_from: sweeps whose head=none runs a table
 #   without its own baseline compares with; reference: the in-distribution sweeps of an OOD table
 # The profile (conf/profile/) picks the experiments, seeds and budgets; runs go to out_dir (not tracked), their
@@ -71,6 +73,12 @@ sweeps:
     baseline_from: [main, converge]
     table: buffer
     title: "Buffer length ablation (paper Table III): Ret-S and Ret-C on the converged frozen predictor, final-step minADE"
+  head_seed:  # the low cross-seed ρ of the gain: the head's training noise, or each predictor's own errors?
+    train: ["experiment=sumo_retro", "head=ret_s,ret_c", "head_seed=1000"]
+    of: converge
+    baseline_from: converge
+    same_predictor: main
+    title: "SUMO, each head trained again with another seed (head_seed=1000) on the same frozen predictor"
   one_stage:
     threads: 2  # a baseline's budget: within one session only with both cores
     train: ["experiment=sumo_converge", "head=ret_s,ret_c"]

@@ -20,6 +20,7 @@ defaults:
 
 task_name: train
 seed: 0
+head_seed: null  # two stages only: seeds the head and the data order (seed still names the frozen predictor's run)
 K: 5  # modes
 B: 6  # error buffer length (rollout steps)
 ckpt_path: null  # resume the whole training state from this checkpoint ("last" = this run dir's last.ckpt)

@@ -133,3 +133,13 @@ def test_second_stage_experiment_demands_the_baseline_checkpoint():
     assert cfg.system.freeze_predictor and cfg.head.name == "ret_c"
     with pytest.raises(ValueError, match="needs system.predictor_checkpoint=<baseline run>"):
         build_system(cfg)
+
+
+def test_head_seed_seeds_only_a_head_on_a_frozen_predictor():
+    from retrospect.config.validation import validate_config
+    from retrospect.errors import ConfigValueError
+
+    validate_config(compose_train(["experiment=sumo_retro", "head_seed=1000"]))  # two stages: the head's own seed
+    with pytest.raises(ConfigValueError, match=r"head_seed=1000 seeds the head on a frozen predictor .*set "
+                                               r"system.freeze_predictor=true"):  # fmt: skip
+        validate_config(compose_train(["head_seed=1000"]))  # one stage: seed is the run's only seed

@@ -194,3 +194,24 @@ def test_a_main_table_with_seeds_says_whether_each_scenarios_error_and_gain_repe
     assert cells["baseline error"].startswith("**+1.00**") and cells["Ret-C gain"].startswith("**+1.00**")
     low, high = (float(v) for v in cells["Ret-S gain"].split("[")[1].rstrip("]").split(", "))
     assert low < 0 < high and not cells["Ret-S gain"].startswith("**")
+
+
+def test_a_head_trained_again_on_the_same_predictor_says_whether_its_gain_repeats(tmp_path):
+    # Ret-C corrects the predictor's own errors (the same gain in both trainings); Ret-S's gain is its training's noise
+    ids = np.array([f"sumo/val/000/{v}@0" for v in range(300)])
+    rng = np.random.default_rng(6)
+    base, fixed = rng.gamma(4.0, 0.5, len(ids)), rng.uniform(0.0, 0.3, len(ids))
+    write_run(tmp_path, "seed=2", "none", ids, base, sweep="converge", predictor_epochs=None, seed=2)
+    for sweep in ("main", "head_seed"):
+        write_run(tmp_path, "head=ret_c,seed=2", "ret_c", ids, base - fixed, sweep=sweep, seed=2)
+        write_run(tmp_path, "head=ret_s,seed=2", "ret_s", ids, base - rng.uniform(0.0, 0.3, len(ids)), sweep=sweep, seed=2)
+    sweeps = {"converge": {"train": [], "table": "curve", "title": "Converged"},
+              "main": {"train": [], "baseline_from": "converge", "title": "Main"},
+              "head_seed": {"train": [], "baseline_from": "converge", "same_predictor": "main", "title": "Again"}}  # fmt: skip
+    again = collect_tables(tmp_path, sweeps).read_text().split("### Again")[1]
+    note = next(line for line in again.splitlines() if line.startswith("Does a scenario's gain repeat when the head"))
+    assert "(another head seed; training seed 2)" in note
+    cells = dict(part.split(" gain ") for part in note.split("excludes 0): ", 1)[1].rstrip(".").split("; "))
+    assert set(cells) == {"Ret-S", "Ret-C"} and cells["Ret-C"].startswith("**+1.00**")
+    low, high = (float(v) for v in cells["Ret-S"].split("[")[1].rstrip("]").split(", "))
+    assert low < 0 < high and not cells["Ret-S"].startswith("**")

@@ -421,10 +421,9 @@ def test_every_profile_names_valid_sweeps_whose_runs_compose(profile):
 
     from hydra import compose, initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
-    from omegaconf import OmegaConf
 
     from retrospect.config.schema import project_root, register_configs
-    from retrospect.tables.__main__ import sweeps_of
+    from retrospect.tables.__main__ import budgets_of, sweeps_of
     from retrospect.tables.plan import SWEEP_KEYS, _as_grids
 
     register_configs()
@@ -433,7 +432,7 @@ def test_every_profile_names_valid_sweeps_whose_runs_compose(profile):
     with initialize_config_dir(config_dir=conf, version_base="1.3"):
         cfg = compose("tables", overrides=[f"profile={profile}"])
         sweeps = sweeps_of(cfg)
-        budgets = OmegaConf.to_container(cfg.profile.overrides)
+        budgets = budgets_of(cfg)
         for name, spec in sweeps.items():
             assert set(spec) <= SWEEP_KEYS and ("train" in spec) != ("eval" in spec), name
             assert set(budgets) <= set(sweeps), f"budgets for sweeps the profile does not run: {set(budgets) - set(sweeps)}"

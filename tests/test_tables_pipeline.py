@@ -36,7 +36,7 @@ def test_smoke_profile_writes_every_table_and_figure(tmp_path):
     text = (results / "tables.md").read_text()
     runs = sorted(results.glob("*/*/metrics.json"))
     sweeps = {p.parent.parent.name for p in runs}
-    assert sweeps == {"physics", "converge", "main", "blank", "budget", "blank_budget", "buffer", "ood"}
+    assert sweeps == {"physics", "converge", "main", "blank", "budget", "blank_budget", "buffer", "head_seed", "ood"}
     for path in runs:  # every published run is in the tables with its own numbers
         rec = json.loads(path.read_text())
         assert f"{rec['minADE'][-1]:.3f}" in text, path
@@ -44,12 +44,17 @@ def test_smoke_profile_writes_every_table_and_figure(tmp_path):
         if rec["head"] != "none" or path.parent.parent.name != "physics":
             assert (path.parent / "per_scenario.npz").is_file(), path
     assert (results / "converge" / "seed=0" / "curve.csv").is_file()
+    # the head trained again with another head seed on the same frozen predictor: paired with seed 0's baseline
+    again, first = (json.loads((results / s / "head=ret_c,seed=0" / "metrics.json").read_text()) for s in ("head_seed", "main"))
+    assert (again["seed"], again["head_seed"], "head_seed" in first) == (0, 1000, False)
+    assert again["minADE"] != first["minADE"] and again["predictor_epochs"] == first["predictor_epochs"]
+    assert "trained again on the same frozen predictor (another head seed; training seed 0)" in text
     for title in ("Physics references", "converged closed-loop baseline", "frozen predictor", "buffer hidden",
                   "training budget", "Buffer length", "Out-of-distribution"):  # fmt: skip
         assert title in text, title
     figures = {p.name: p.stat().st_size for p in (results / "figures").glob("*.png")}
     assert set(figures) == {"converge_curve.png", "main_per_step.png", "blank_per_step.png", "budget.png",
-                            "blank_budget.png", "buffer.png", "ood_per_step.png"}  # fmt: skip
+                            "blank_budget.png", "buffer.png", "head_seed_per_step.png", "ood_per_step.png"}  # fmt: skip
     assert min(figures.values()) > 5000
 
     # the budget sweep's hidden drivers (the data command, from the data its runs saw) and what the gain follows
@@ -73,7 +78,7 @@ def test_smoke_profile_writes_every_table_and_figure(tmp_path):
         return [ln for ln in tables(tmp_path, "stage=status").stdout.splitlines() if ", seed " in ln]
 
     assert status() == [f"{s}, seed 0: on record" for s in ["physics", "converge", "main", "blank", "budget", "blank_budget",
-                                                        "buffer", "ood"]]
+                                                        "buffer", "head_seed", "ood"]]
     # one evaluation missing from the record: what it evaluates must run again, and what that was trained from
     shutil.move(results / "blank", tmp_path / "blank")
     lines = status()

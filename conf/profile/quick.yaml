@@ -6,7 +6,7 @@ seeds: [0]
 cores: 2  # jobs of any sweeps whose sources are done share 2 cores (start-up and data loading weigh)
 # The order is the priority (after the seed): what waits on a converged baseline soonest first, long one-stage
 # trainings last, since a run directory may not outlive the session that trains it.
-experiments: [physics, converge, main, blank, ood, ood_nearest, ood_all, ood_leader, budget, blank_budget, buffer, physics_retro,
+experiments: [physics, converge, main, blank, ood, ood_nearest, ood_all, ood_leader, budget, blank_budget, buffer, head_seed, physics_retro,
               converge_dense, dense, ood_dense, ood_leader_dense, physics_av, converge_av, argoverse, blank_av,
               physics_interaction, converge_interaction, interaction, blank_interaction, ood_interaction,
               ood_leader_interaction, one_stage,
@@ -17,6 +17,7 @@ overrides:
   main: ["trainer.max_epochs=2"]
   budget: ["trainer.max_epochs=2"]
   buffer: ["trainer.max_epochs=2"]
+  head_seed: ${.main}  # the runs it is compared with: the same budget
   one_stage: ["trainer.max_epochs=2"]
   physics_retro: ["trainer.max_epochs=2"]
   converge_dense: ["trainer.max_epochs=2"]

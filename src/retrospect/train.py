@@ -110,6 +110,7 @@ def result_record(cfg: DictConfig, system: ClosedLoopSystem, split: str, stage: 
         "split": split,
         "agent_dropout": agent_dropout,
         "seed": cfg.seed,
+        **({"head_seed": cfg.head_seed} if cfg.get("head_seed") is not None else {}),
         "minADE": res.get("minADE"),
         "minFDE": res.get("minFDE"),
         "MR": res.get("MR"),
@@ -126,7 +127,7 @@ def run(cfg: DictConfig) -> dict:
     if cfg.resume and finished.is_file():
         log.info("resume=true: %s exists, nothing to do", finished)
         return json.loads(finished.read_text())
-    L.seed_everything(cfg.seed, workers=True)
+    L.seed_everything(cfg.seed if cfg.get("head_seed") is None else cfg.head_seed, workers=True)
     datamodule = build_datamodule(cfg.data)
     system = build_system(cfg)
     ckpt_path = cfg.ckpt_path

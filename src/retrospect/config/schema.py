@@ -91,6 +91,9 @@ class TrainConfig:
 
     task_name: str = "train"
     seed: int = 0
+    # two stages: the seed of the head's initialisation and data order, while ``seed`` names the frozen predictor's
+    # lineage (a record is paired with its baseline by ``seed``); None: ``seed``
+    head_seed: Optional[int] = None
     K: int = ranged(5, ge=1)  # modes
     B: int = ranged(6, ge=1)  # error buffer length (rollout steps)
     ckpt_path: Optional[str] = None

@@ -113,6 +113,9 @@ def validate_config(cfg: DictConfig) -> None:
         problems += head_problems(cfg.head)
     if cfg.get("optimizer") is not None:
         problems += optimizer_problems(cfg)
+    if cfg.get("head_seed") is not None and not cfg.system.freeze_predictor:
+        problems.append(f"head_seed={cfg.head_seed} seeds the head on a frozen predictor (two stages): set "
+                        "system.freeze_predictor=true with system.predictor_checkpoint, or use seed")  # fmt: skip
     raise_problems(problems)
 
 

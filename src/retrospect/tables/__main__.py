@@ -35,11 +35,16 @@ def sweeps_of(cfg: DictConfig) -> dict:
     return {n: OmegaConf.to_container(sweeps[n]) for n in cfg.profile.experiments}
 
 
+def budgets_of(cfg: DictConfig) -> dict[str, list[str]]:
+    """The profile's overrides per sweep (``profile.overrides``; one may name another's: ``head_seed: ${.main}``)."""
+    return OmegaConf.to_container(cfg.profile.overrides, resolve=True) or {}
+
+
 def planner(cfg: DictConfig, sweeps: dict, out_dir: Path, results_dir: Path) -> dict:
     """The arguments the scheduler shares between ``run`` and ``status``: seeds, the plan of a unit from the run
     directories and from the published record, which jobs are on record, the seeds of the runs there, how a job on
     record is made again."""
-    budgets = OmegaConf.to_container(cfg.profile.overrides) or {}
+    budgets = budgets_of(cfg)
     local, record = Runs(out_dir), Runs(results_dir, published=True)
 
     def planned_from(runs: Runs):

@@ -20,7 +20,7 @@ from omegaconf import OmegaConf
 
 from retrospect import heads
 from retrospect.tables import figures
-from retrospect.tables.drivers import DRIVERS_FILE, drivers_table, repeats_table, seed_agreement
+from retrospect.tables.drivers import DRIVERS_FILE, drivers_table, head_seed_agreement, repeats_table, seed_agreement
 from retrospect.tables.record import stale_records
 from retrospect.tables.stats import Interval, bootstrap_interval, change_of_differences, mean_std, paired_differences
 
@@ -322,6 +322,20 @@ def repeats_of(sweep: str, recs: list[dict], pool: list[dict]) -> str:
     return repeats_table(title, base[0], {r["head"]: r for r in heads if r.get("seed", 0) == seed})
 
 
+def same_predictor_note(recs: list[dict], others: list[dict], pool: list[dict]) -> str:
+    """Whether each head's per-scenario gain repeats in ``others``' run of the same seed and head (trained with
+    another head seed on the same frozen predictor), per seed."""
+    notes = []
+    for seed in sorted({r.get("seed", 0) for r in recs if not is_baseline(r)}):
+        heads = {r["head"]: r for r in recs if r.get("seed", 0) == seed and not is_baseline(r) and not r.get("memory")}
+        again = {r["head"]: r for r in others if r.get("seed", 0) == seed and r["head"] in heads and not r.get("memory")
+                 and r["B"] == heads[r["head"]]["B"]}  # fmt: skip
+        base = [b for b in baseline_of(list(heads.values()), pool) if b.get("seed", 0) == seed] if heads else []
+        if base and again:
+            notes.append(head_seed_agreement(base[0], heads, again, seed))
+    return "".join(notes)
+
+
 def collect_tables(results_dir: Path, sweeps: dict | None = None, caption: str = "") -> Path:
     """Write ``tables.md`` and the figures into ``results_dir`` from its published runs; return the tables' path."""
     records = load_records(results_dir)
@@ -380,6 +394,8 @@ def collect_tables(results_dir: Path, sweeps: dict | None = None, caption: str =
             figures.plot_steps(shown, refs, fig_dir / f"{d}_per_step.png", title, lambda runs: baseline_of(runs, pool))  # noqa: B023
             if spec.get("repeats"):
                 parts.append(repeats_of(d, shown, pool))
+            if spec.get("same_predictor"):
+                parts[-1] += same_predictor_note(shown, records.get(spec["same_predictor"], []), pool)
     path = results_dir / "tables.md"
     path.write_text("\n".join(parts))
     return path

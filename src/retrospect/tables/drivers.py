@@ -223,3 +223,17 @@ def seed_agreement(base: list[dict], head_runs: dict[str, list[dict]]) -> str:
             parts.append(f"{what} " + ", ".join(cells))
     return ("\nDoes a scenario's value repeat across training seeds? Spearman's ρ between seeds over the validation "
             "scenarios, 95 % bootstrap interval (bold: it excludes 0): " + "; ".join(parts) + ".")
+
+
+def head_seed_agreement(base_run: dict, runs: dict[str, dict], others: dict[str, dict], seed: int) -> str:
+    """Each head trained twice on the same frozen predictor (two head seeds): Spearman's rho of the two trainings'
+    per-scenario gains over that predictor, beside ``seed_agreement``'s rho across training seeds: a gain that
+    belongs to the predictor's own errors repeats here; one that is the head's training noise does not."""
+    one, two = dict(gain_rows(base_run, runs)), dict(gain_rows(base_run, others))
+    cells = [f"{what} {_cell(rank_correlation_interval(one[what].to_numpy(), two[what].to_numpy()))}"
+             for what in one if what != "baseline error" and what in two]  # fmt: skip
+    if not cells:
+        return ""
+    return ("\nDoes a scenario's gain repeat when the head is trained again on the same frozen predictor (another "
+            f"head seed; training seed {seed})? Spearman's ρ between the two trainings over the validation scenarios, "
+            "95 % bootstrap interval (bold: it excludes 0): " + "; ".join(cells) + ".")

@@ -15,6 +15,8 @@ A sweep is a mapping (``conf/tables.yaml`` documents the keys):
 * ``drivers: [data overrides]``: the data command writes the hidden driver of each validation target of that data
   into the sweep's results (tables/drivers.py), and its table shows what the gain follows; ``repeats: true``: a
   main table is followed by whether its heads' gain repeats in an agent's next window (from the sample ids alone);
+  ``same_predictor: <sweep>``: by whether it repeats in that sweep's run of the same seed and head (its heads
+  trained again with another ``head_seed`` on the same frozen predictor);
 * ``seeds: all`` runs every seed of the profile (default: the first only); ``into``: the directory (default: name);
 * ``threads: N``: the torch threads of each of its training jobs (default 1). Fixed by the plan, not by the machine,
   because the numbers of a CPU training depend on it (reductions split per thread): a rerun gives the record's numbers.
@@ -40,7 +42,7 @@ from retrospect.errors import RetrospectError
 PARTIAL_METRICS = "metrics.partial.json"
 
 SWEEP_KEYS = {"train", "eval", "of", "heads_only", "rungs", "from_epoch", "seeds", "threads", "into", "table", "title",
-              "baseline_from", "reference", "drivers", "repeats"}  # fmt: skip
+              "baseline_from", "reference", "drivers", "repeats", "same_predictor"}  # fmt: skip
 
 
 class PlanError(RetrospectError, KeyError):
