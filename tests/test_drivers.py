@@ -202,6 +202,7 @@ def test_a_head_trained_again_on_the_same_predictor_says_whether_its_gain_repeat
     rng = np.random.default_rng(6)
     base, fixed = rng.gamma(4.0, 0.5, len(ids)), rng.uniform(0.0, 0.3, len(ids))
     write_run(tmp_path, "seed=2", "none", ids, base, sweep="converge", predictor_epochs=None, seed=2)
+    write_run(tmp_path, "seed=0", "none", ids, base * 2, sweep="converge", predictor_epochs=None, seed=0)
     for sweep in ("main", "head_seed"):
         write_run(tmp_path, "head=ret_c,seed=2", "ret_c", ids, base - fixed, sweep=sweep, seed=2)
         write_run(tmp_path, "head=ret_s,seed=2", "ret_s", ids, base - rng.uniform(0.0, 0.3, len(ids)), sweep=sweep, seed=2)
@@ -211,7 +212,9 @@ def test_a_head_trained_again_on_the_same_predictor_says_whether_its_gain_repeat
     again = collect_tables(tmp_path, sweeps).read_text().split("### Again")[1]
     note = next(line for line in again.splitlines() if line.startswith("Does a scenario's gain repeat when the head"))
     assert "(another head seed; training seed 2)" in note
-    cells = dict(part.split(" gain ") for part in note.split("excludes 0): ", 1)[1].rstrip(".").split("; "))
-    assert set(cells) == {"Ret-S", "Ret-C"} and cells["Ret-C"].startswith("**+1.00**")
-    low, high = (float(v) for v in cells["Ret-S"].split("[")[1].rstrip("]").split(", "))
+    assert "| baseline (no retrospection) | 5 | - | 1 |" in again  # its own seed's baseline row, not all the baselines
+    cells = dict(part.split(" gain ") for part in note.split("(m, paired): ", 1)[1].rstrip(".").split("; "))
+    assert set(cells) == {"Ret-S", "Ret-C"}
+    assert cells["Ret-C"] == "**+1.00** [+1.00, +1.00], +0.000 [+0.000, +0.000] (contains 0)"  # the same gain twice
+    low, high = (float(v) for v in cells["Ret-S"].split("[")[1].split("]")[0].split(", "))
     assert low < 0 < high and not cells["Ret-S"].startswith("**")

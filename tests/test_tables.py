@@ -499,6 +499,6 @@ def test_a_head_on_fewer_seeds_than_its_baseline_is_compared_with_the_baseline_o
     text = collect_tables(tmp_path, {n: SWEEPS[n] for n in ("converge", "main")}).read_text()
     main = text.split("### Main")[1]
     baseline = next(line for line in main.splitlines() if line.startswith("| baseline"))
-    assert "| 2 | " in baseline and " ± " in baseline  # its own row: both seeds
+    assert "| 1 | " in baseline and " ± " not in baseline  # the row it is compared with: seed 0 (the curve table has both)
     ret_c = next(line for line in main.splitlines() if line.startswith("| Ret-C"))
     assert "| -10.0 % |" in ret_c and "| 0.90 / 0.90 / 0.90 |" in ret_c

@@ -386,8 +386,10 @@ def collect_tables(results_dir: Path, sweeps: dict | None = None, caption: str =
             figures.plot_buffer(heads, base, _refs(physics, recs), fig_dir / f"{d}.png", title)
         else:
             refs = _refs(physics, recs)
-            shown = recs + [r for r in borrowed if is_baseline(r) and not any(is_baseline(x) for x in recs)
-                            and not any(r is x for x in refs)]  # a physics baseline is a reference row already
+            extra = [r for r in borrowed if is_baseline(r) and not any(is_baseline(x) for x in recs)
+                     and not any(r is x for x in refs)]  # a physics baseline is a reference row already
+            own = {r.get("seed", 0) for r in recs}  # the baseline row of the table's own seeds, where it has them
+            shown = recs + ([r for r in extra if r.get("seed", 0) in own] or extra)
             reference = [r for src in _list(spec.get("reference")) for r in records.get(src, [])] or None
             parts.append(main_table(title, refs + shown, refs + shown + borrowed, reference))
             pool = refs + shown + borrowed

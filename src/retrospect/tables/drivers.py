@@ -31,6 +31,7 @@ from retrospect.tables import figures
 from retrospect.tables.stats import (
     Interval,
     PairingError,
+    bootstrap_interval,
     load_per_scenario,
     rank_correlation_difference_interval,
     rank_correlation_interval,
@@ -230,10 +231,15 @@ def head_seed_agreement(base_run: dict, runs: dict[str, dict], others: dict[str,
     per-scenario gains over that predictor, beside ``seed_agreement``'s rho across training seeds: a gain that
     belongs to the predictor's own errors repeats here; one that is the head's training noise does not."""
     one, two = dict(gain_rows(base_run, runs)), dict(gain_rows(base_run, others))
-    cells = [f"{what} {_cell(rank_correlation_interval(one[what].to_numpy(), two[what].to_numpy()))}"
-             for what in one if what != "baseline error" and what in two]  # fmt: skip
+    cells = []
+    for what in (w for w in one if w != "baseline error" and w in two):
+        rho = rank_correlation_interval(one[what].to_numpy(), two[what].to_numpy())
+        shift = bootstrap_interval((one[what] - two[what]).to_numpy())  # the second training's minADE minus the first's
+        cells.append(f"{what} {_cell(rho)}, {shift.mean:+.3f} [{shift.low:+.3f}, {shift.high:+.3f}]"
+                     + (" (contains 0)" if shift.contains_zero else ""))  # fmt: skip
     if not cells:
         return ""
     return ("\nDoes a scenario's gain repeat when the head is trained again on the same frozen predictor (another "
-            f"head seed; training seed {seed})? Spearman's ρ between the two trainings over the validation scenarios, "
-            "95 % bootstrap interval (bold: it excludes 0): " + "; ".join(cells) + ".")
+            f"head seed; training seed {seed})? Spearman's ρ between the two trainings' gains over the validation "
+            "scenarios, 95 % bootstrap interval (bold: it excludes 0), then the second training's final-step minADE "
+            "minus the first's (m, paired): " + "; ".join(cells) + ".")

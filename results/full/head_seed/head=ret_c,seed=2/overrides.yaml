@@ -1,0 +1,7 @@
+- experiment=sumo_retro
+- head=ret_c
+- head_seed=1000
+- seed=2
+- system.predictor_checkpoint='/work/persist/tables/full/converge/seed=2/checkpoints/epoch012.ckpt'
+- resume=true
+- trainer.enable_progress_bar=false
