@@ -22,7 +22,15 @@ from retrospect import heads
 from retrospect.tables import figures
 from retrospect.tables.drivers import DRIVERS_FILE, drivers_table, head_seed_agreement, repeats_table, seed_agreement
 from retrospect.tables.record import stale_records
-from retrospect.tables.stats import Interval, bootstrap_interval, change_of_differences, mean_std, paired_differences
+from retrospect.tables.stats import (
+    Interval,
+    bootstrap_interval,
+    bounds,
+    change_of_differences,
+    interval_text,
+    mean_std,
+    paired_differences,
+)
 
 
 def head_label(head: str) -> str:
@@ -89,14 +97,6 @@ def difference_interval(runs: list[dict], base: list[dict]) -> Interval | None:
     same validation scenarios); None where the per-scenario files are missing."""
     diff = paired_differences(seed_pairs(runs, base))
     return None if diff is None else bootstrap_interval(diff)
-
-
-def bounds(iv: Interval) -> str:
-    return f"[{iv.low:+.3f}, {iv.high:+.3f}]" + (" (contains 0)" if iv.contains_zero else "")
-
-
-def interval_text(iv: Interval) -> str:
-    return f"{iv.mean:+.3f} {bounds(iv)}"
 
 
 def difference_cell(runs: list[dict], base: list[dict]) -> str:

@@ -32,6 +32,7 @@ from retrospect.tables.stats import (
     Interval,
     PairingError,
     bootstrap_interval,
+    interval_text,
     load_per_scenario,
     rank_correlation_difference_interval,
     rank_correlation_interval,
@@ -235,8 +236,7 @@ def head_seed_agreement(base_run: dict, runs: dict[str, dict], others: dict[str,
     for what in (w for w in one if w != "baseline error" and w in two):
         rho = rank_correlation_interval(one[what].to_numpy(), two[what].to_numpy())
         shift = bootstrap_interval((one[what] - two[what]).to_numpy())  # the second training's minADE minus the first's
-        cells.append(f"{what} {_cell(rho)}, {shift.mean:+.3f} [{shift.low:+.3f}, {shift.high:+.3f}]"
-                     + (" (contains 0)" if shift.contains_zero else ""))  # fmt: skip
+        cells.append(f"{what} {_cell(rho)}, {interval_text(shift)}")
     if not cells:
         return ""
     return ("\nDoes a scenario's gain repeat when the head is trained again on the same frozen predictor (another "

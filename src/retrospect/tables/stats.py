@@ -78,6 +78,16 @@ class Interval:
         return self.low <= 0.0 <= self.high
 
 
+def bounds(iv: Interval) -> str:
+    """An interval's bounds in metres, marked where it contains 0."""
+    return f"[{iv.low:+.3f}, {iv.high:+.3f}]" + (" (contains 0)" if iv.contains_zero else "")
+
+
+def interval_text(iv: Interval) -> str:
+    """An interval's mean and bounds in metres (a table cell)."""
+    return f"{iv.mean:+.3f} {bounds(iv)}"
+
+
 def bootstrap_interval(diff: np.ndarray, level: float = 0.95, resamples: int = 2000, seed: int = 0) -> Interval:
     """Percentile bootstrap interval of the mean of paired per-scenario differences (scenarios resampled)."""
     if not np.isfinite(diff).all():
