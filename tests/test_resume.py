@@ -138,6 +138,19 @@ def test_interrupted_one_stage_run_resumes_bit_for_bit(model, trained, tmp_path)
         assert differences(full["state_dict"], drifted["state_dict"])
 
 
+@pytest.mark.parametrize("callbacks", ["default", "converge"])  # converge adds the ladder's every-epoch checkpoints
+def test_an_epoch_that_does_not_improve_is_still_the_one_a_resume_continues_from(callbacks, trained, tmp_path):
+    """With lr=0 no epoch after the first improves val/minADE, so the best checkpoint stays epoch 0's: last.ckpt must
+    still move on every epoch (a monitoring ModelCheckpoint's save_last copy does not), or a resume repeats epochs."""
+    still = [*MODELS["gru"], "optimizer.lr=0", f"callbacks={callbacks}"]
+    trained(tmp_path / "still", *still, interrupt=(2, 1))
+    assert last_checkpoint(tmp_path / "still")["epoch"] == 1
+    files = sorted(p.name for p in (tmp_path / "still" / "checkpoints").glob("*.ckpt"))
+    assert files == ["epoch000.ckpt", "last.ckpt"]
+    record, _ = trained(tmp_path / "still", *still, "ckpt_path=last")
+    assert (last_checkpoint(tmp_path / "still")["epoch"], Path(record["checkpoint"]).name) == (EPOCHS - 1, "epoch000.ckpt")
+
+
 def test_a_resumed_plateau_scheduler_takes_the_step_of_its_checkpoints_epoch(trained, tmp_path, monkeypatch):
     """ReduceLROnPlateau steps after the epoch's checkpoint is written: without PlateauStepOnResume a resumed run
     skips that step and its learning rate falls an epoch late (the converged baselines' schedule)."""

@@ -1,12 +1,14 @@
-model_checkpoint:
+model_checkpoint:  # the best epoch by val/minADE: what the final validation and metrics.json read
   _target_: lightning.pytorch.callbacks.ModelCheckpoint
   dirpath: ${paths.output_dir}/checkpoints
   filename: "epoch{epoch:03d}"
   monitor: val/minADE
   mode: min
-  save_last: true
   save_top_k: 1
   auto_insert_metric_name: false
+last_checkpoint:  # checkpoints/last.ckpt at every epoch's end, improved or not: what resume continues from
+  _target_: retrospect.callbacks.last_checkpoint.LastCheckpoint
+  dirpath: ${paths.output_dir}/checkpoints
 learning_rate_monitor:
   _target_: lightning.pytorch.callbacks.LearningRateMonitor
   logging_interval: epoch
