@@ -7,7 +7,7 @@
 #   heads_only: true eval: only the runs with a retrospection head (hiding a baseline's buffer changes nothing)
 #   rungs: [epochs]  with of: the predictor after each of these epochs (the baseline's checkpoints/ladder/)
 #   from_epoch: N    with of: every job starts from the predictor after N epochs (frozen or warm start: the experiment says)
-#   seeds: all       every seed of the profile (default: its first seed only)
+#   seeds: all       every seed of the profile; a list: those of the profile's it names (default: its first only)
 #   threads: N       torch threads per training job (default 1): fixed here, since a CPU training's numbers depend on it
 #   drivers: [data overrides]  the hidden driver of each validation target (SUMO), written by the data command into
 #                    the sweep's results: a budget table is followed by what its gain follows among the driver traits

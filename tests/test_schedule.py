@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from retrospect.tables.plan import Job
+from retrospect.tables.plan import Job, PlanError
 from retrospect.tables.schedule import Slots, SweepFailed, run_sweeps, settled, status, units
 
 
@@ -136,6 +136,18 @@ def test_a_dependency_listed_after_its_dependant_is_a_named_error():
         units({"main": {"of": "converge"}, "converge": {}}, [0], lambda sweep: set())
     # a source outside the plan (run earlier) is no dependency; an evaluation of it runs the seeds it finished
     assert units({"blank": {"eval": [], "of": "main"}}, [0, 1, 2], lambda sweep: {0, 2}) == {("blank", 0): [], ("blank", 2): []}
+
+
+def test_a_sweep_pinned_to_seeds_runs_those_of_the_profile_and_depends_on_their_sources_only(caplog):
+    sweeps = {"converge": {"seeds": "all"}, "buffer": {"of": "converge", "seeds": [2]}, "main": {"of": "converge"}}
+    graph = units(sweeps, [0, 1, 2], lambda sweep: set())
+    assert [u for u in graph if u[0] != "converge"] == [("buffer", 2), ("main", 0)]
+    assert graph[("buffer", 2)] == [("converge", 2)]
+    with caplog.at_level("INFO", logger="retrospect.tables"):
+        assert ("buffer", 2) not in units(sweeps, [0], lambda sweep: set())  # a chain of seed 0 only
+    assert "sweep buffer: its seeds [2] are none of the profile's [0]: nothing to run" in caplog.text
+    with pytest.raises(PlanError, match="a sweep's seeds must be 'all' or a list of seeds, got 'first'"):
+        units({"converge": {"seeds": "first"}}, [0], lambda sweep: set())
 
 
 def test_status_says_what_is_done_what_runs_next_and_what_waits():

@@ -424,7 +424,7 @@ def test_every_profile_names_valid_sweeps_whose_runs_compose(profile):
 
     from retrospect.config.schema import project_root, register_configs
     from retrospect.tables.__main__ import budgets_of, sweeps_of
-    from retrospect.tables.plan import SWEEP_KEYS, _as_grids
+    from retrospect.tables.plan import SWEEP_KEYS, _as_grids, sweep_seeds
 
     register_configs()
     conf = str(Path(project_root()) / "conf")
@@ -435,6 +435,7 @@ def test_every_profile_names_valid_sweeps_whose_runs_compose(profile):
         budgets = budgets_of(cfg)
         for name, spec in sweeps.items():
             assert set(spec) <= SWEEP_KEYS and ("train" in spec) != ("eval" in spec), name
+            assert sweep_seeds(spec, list(cfg.profile.seeds)), f"{name}: its seeds are none of the profile's"
             assert set(budgets) <= set(sweeps), f"budgets for sweeps the profile does not run: {set(budgets) - set(sweeps)}"
             kind = "train" if "train" in spec else "eval"
             if kind == "eval" and spec.get("of"):

@@ -17,3 +17,8 @@ overrides:
   memory: ["trainer.max_epochs=2", "data.limit_train=3000"]
   memory_warm: ["data.limit_train=2000"]  # 2 epochs (the experiment's) from the converge run's epoch-9 checkpoint
   memory_interaction: ["trainer.max_epochs=2"]
+sweeps:
+  # Run on seed 2, whose converged checkpoints were on the machine of sessions 17-19 (seed 0's were gone): the profile
+  # re-makes what is on record instead of re-training seed 0's baseline for a table the README does not show.
+  buffer: {seeds: [2]}
+  head_seed: {seeds: [2]}

@@ -30,8 +30,11 @@ register_configs()
 
 
 def sweeps_of(cfg: DictConfig) -> dict:
-    """conf/tables.yaml's sweeps with the profile's replacements (``profile.sweeps``) merged over them."""
-    sweeps = OmegaConf.merge(cfg.sweeps, cfg.profile.sweeps)
+    """conf/tables.yaml's sweeps with the profile's replacements (``profile.sweeps``) merged over them: keys a sweep
+    lacks may be added (e.g. its ``seeds``); plan_sweep names any that no sweep has."""
+    sweeps = cfg.sweeps.copy()
+    OmegaConf.set_struct(sweeps, False)
+    sweeps = OmegaConf.merge(sweeps, cfg.profile.sweeps)
     return {n: OmegaConf.to_container(sweeps[n]) for n in cfg.profile.experiments}
 
 

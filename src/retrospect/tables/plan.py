@@ -17,7 +17,8 @@ A sweep is a mapping (``conf/tables.yaml`` documents the keys):
   main table is followed by whether its heads' gain repeats in an agent's next window (from the sample ids alone);
   ``same_predictor: <sweep>``: by whether it repeats in that sweep's run of the same seed and head (its heads
   trained again with another ``head_seed`` on the same frozen predictor);
-* ``seeds: all`` runs every seed of the profile (default: the first only); ``into``: the directory (default: name);
+* ``seeds: all`` runs every seed of the profile, ``seeds: [2]`` those of the profile's it lists (default: the
+  profile's first only); ``into``: the directory (default: name);
 * ``threads: N``: the torch threads of each of its training jobs (default 1). Fixed by the plan, not by the machine,
   because the numbers of a CPU training depend on it (reductions split per thread): a rerun gives the record's numbers.
 
@@ -139,8 +140,16 @@ def sources(spec: dict) -> list[str]:
 
 
 def sweep_seeds(spec: dict, seeds: list[int]) -> list[int]:
-    """The seeds a sweep trains or evaluates: all of the profile's with ``seeds: all``, else its first."""
-    return list(seeds) if spec.get("seeds") == "all" else list(seeds[:1])
+    """The seeds a sweep trains or evaluates: all of the profile's with ``seeds: all``, those of the profile's that a
+    list names (a profile pins a sweep to the seed its record is of), else the profile's first."""
+    chosen = spec.get("seeds")
+    if chosen is None:
+        return list(seeds[:1])
+    if chosen == "all":
+        return list(seeds)
+    if not isinstance(chosen, list) or not all(isinstance(s, int) for s in chosen):
+        raise PlanError(f"a sweep's seeds must be 'all' or a list of seeds, got {chosen!r}")
+    return [s for s in seeds if s in chosen]
 
 
 def run_seed(run_dir: Path) -> int:

@@ -57,6 +57,8 @@ def units(sweeps: dict[str, dict], seeds: list[int], seeds_on_disk: Callable[[st
             seeds_of[name] = sorted(found) or seeds[:1]  # none: the unit's planning says what to run first
         else:
             seeds_of[name] = sweep_seeds(spec, seeds)
+            if not seeds_of[name]:
+                log.info("sweep %s: its seeds %s are none of the profile's %s: nothing to run", name, spec["seeds"], seeds)
         for seed in seeds_of[name]:
             graph[(name, seed)] = [(s, x) for s in of if s in sweeps
                                    for x in ([seed] if seed in seeds_of[s] else seeds_of[s])]  # fmt: skip
