@@ -20,6 +20,8 @@ from lightning.pytorch.callbacks import Callback
 from omegaconf import OmegaConf
 
 import retrospect.train as train
+from retrospect.tables.plan import Job
+from retrospect.tables.runner import progress, validation_curve
 from test_config import compose_train
 
 TINY_SUMO = [
@@ -147,6 +149,7 @@ def test_an_epoch_that_does_not_improve_is_still_the_one_a_resume_continues_from
     assert last_checkpoint(tmp_path / "still")["epoch"] == 1
     files = sorted(p.name for p in (tmp_path / "still" / "checkpoints").glob("*.ckpt"))
     assert files == ["epoch000.ckpt", "last.ckpt"]
+    assert progress(Job("train", tmp_path.name, "still"), tmp_path.parent) == "resumes after epoch 2"  # stage=status
     record, _ = trained(tmp_path / "still", *still, "ckpt_path=last")
     assert (last_checkpoint(tmp_path / "still")["epoch"], Path(record["checkpoint"]).name) == (EPOCHS - 1, "epoch000.ckpt")
 
@@ -187,8 +190,6 @@ def test_interrupted_two_stage_run_resumes_bit_for_bit_without_the_baseline(mode
 def test_resumed_run_keeps_its_validation_curve(trained, tmp_path):
     """Lightning's CSVLogger deletes metrics.csv when it starts: the resumed run must still have every epoch's
     validation row, equal to the uninterrupted run's (the tables' convergence curves are read from it)."""
-    from retrospect.tables.plan import Job
-    from retrospect.tables.runner import progress, validation_curve
 
     csv_log = [*MODELS["gru"], "logger=csv"]
     trained(tmp_path / "full", *csv_log)

@@ -19,6 +19,7 @@ import sys
 from pathlib import Path
 
 import pandas as pd
+import torch
 
 from retrospect.config.schema import project_root
 from retrospect.tables.drivers import DRIVERS_FILE, drivers_arguments
@@ -102,13 +103,17 @@ def validation_curve(run_dir: Path) -> pd.DataFrame | None:
 
 
 def progress(job: Job, out_dir: Path) -> str:
-    """How far a training that is still to run got before it was interrupted (its CSV log): "" if it has not
-    started a validated epoch."""
-    curve = validation_curve(job.run_dir(out_dir)) if job.kind == "train" else None
-    if curve is None or curve.empty:
+    """How far a training that is still to run got before it was interrupted: the epochs in its last.ckpt (what a
+    resume continues from, not its CSV log, which may be ahead of it) and that epoch's val/minADE; "" before its
+    first checkpoint."""
+    run_dir = job.run_dir(out_dir)
+    last = run_dir / "checkpoints" / "last.ckpt"
+    if job.kind != "train" or not last.is_file():
         return ""
-    last = curve.iloc[-1]
-    return f"resumes after epoch {int(last['epoch']) + 1}, val/minADE {last['val/minADE']:.3f}"
+    epoch = int(torch.load(last, map_location="cpu", weights_only=True, mmap=True)["epoch"])  # counted from 0
+    curve = validation_curve(run_dir)
+    val = curve.loc[curve["epoch"] == epoch, "val/minADE"] if curve is not None else pd.Series()
+    return f"resumes after epoch {epoch + 1}" + (f", val/minADE {val.iloc[-1]:.3f}" if len(val) else "")
 
 
 def publish(run_dir: Path, out_dir: Path, results_dir: Path, keep_record: bool = False, source: str = "") -> Path:
