@@ -1,0 +1,4 @@
+- data=interaction
+- ckpt_path=/tmp/diag/e4.ckpt
+- eval.agent_dropout=1.0
+- trainer.enable_progress_bar=false

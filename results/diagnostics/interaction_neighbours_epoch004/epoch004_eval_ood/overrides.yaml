@@ -1,0 +1,4 @@
+- data=interaction
+- ckpt_path=/tmp/diag/e4.ckpt
+- eval=ood
+- trainer.enable_progress_bar=false
