@@ -18,7 +18,8 @@ overrides:
   memory_warm: ["data.limit_train=2000"]  # 2 epochs (the experiment's) from the converge run's epoch-9 checkpoint
   memory_interaction: ["trainer.max_epochs=2"]
 sweeps:
-  # Run on seed 2, whose converged checkpoints were on the machine of sessions 17-19 (seed 0's were gone): the profile
-  # re-makes what is on record instead of re-training seed 0's baseline for a table the README does not show.
+  # Run on seed 2, whose converged checkpoints were on the machine of sessions 17-20 (seed 0's were gone): the profile
+  # re-makes what is on record instead of re-training seed 0's baseline for tables the README does not show.
   buffer: {seeds: [2]}
   head_seed: {seeds: [2]}
+  memory_warm: {seeds: [2]}  # its blank_memory_warm evaluates the runs it has
