@@ -1,0 +1,8 @@
+- experiment=sumo_memory_warm
+- head=ret_c
+- model.memory=0
+- seed=2
+- data.limit_train=2000
+- system.predictor_checkpoint='/work/persist/tables/full/converge/seed=2/checkpoints/ladder/epoch008.ckpt'
+- resume=true
+- trainer.enable_progress_bar=false
