@@ -14,6 +14,8 @@
 #   repeats: true    a main table is followed by whether each head's gain repeats in an agent's next window
 #   same_predictor: <sweep>  ... and by whether it repeats in that sweep's run of the same seed and head (a head
 #                    trained again with another head_seed on the same frozen predictor)
+#   against: <sweep> ... and by each head's paired difference to the same head and seed of that sweep (one stage
+#                    against two stages)
 #   table: main | curve | budget | buffer | physics; title; baseline_from: sweeps whose head=none runs a table
 #   without its own baseline compares with; reference: the in-distribution sweeps of an OOD table
 # The profile (conf/profile/) picks the experiments, seeds and budgets; runs go to out_dir (not tracked), their
@@ -83,6 +85,7 @@ sweeps:
     threads: 2  # a baseline's budget: within one session only with both cores
     train: ["experiment=sumo_converge", "head=ret_s,ret_c"]
     baseline_from: converge
+    against: main  # the same head trained in two stages on the converged predictor of the same seed
     title: "One stage at the converged budget: LAformer and head trained together from scratch (experiment=sumo_converge)"
   physics_retro:
     train: ["experiment=sumo_retro", "model=physics_fan", "head=ret_s,ret_c"]

@@ -503,3 +503,24 @@ def test_a_head_on_fewer_seeds_than_its_baseline_is_compared_with_the_baseline_o
     assert "| 1 | " in baseline and " ± " not in baseline  # the row it is compared with: seed 0 (the curve table has both)
     ret_c = next(line for line in main.splitlines() if line.startswith("| Ret-C"))
     assert "| -10.0 % |" in ret_c and "| 0.90 / 0.90 / 0.90 |" in ret_c
+
+
+def test_a_one_stage_head_is_compared_with_the_same_head_in_two_stages_seed_by_seed(tmp_path):
+    # one stage: Ret-C 5 % below its two-stage self on seed 0; seed 1 has no one-stage run, Ret-S none in two stages
+    base, two = scenario_errors(0.8, 0), scenario_errors(0.8, 0) * 0.9
+    write_run(tmp_path, "converge", "seed=0", "none", base.mean(0).tolist(), per_scenario=base)
+    write_run(tmp_path, "main", "head=ret_c,seed=0", "ret_c", two.mean(0).tolist(), per_scenario=two)
+    two_seed1 = scenario_errors(1.0, 1)
+    write_run(tmp_path, "main", "head=ret_c,seed=1", "ret_c", two_seed1.mean(0).tolist(), seed=1, per_scenario=two_seed1)
+    write_run(tmp_path, "one_stage", "head=ret_c,seed=0", "ret_c", (two * 0.95).mean(0).tolist(), per_scenario=two * 0.95)
+    write_run(tmp_path, "one_stage", "head=ret_s,seed=0", "ret_s", (base * 0.97).mean(0).tolist(), per_scenario=base * 0.97)
+    sweeps = {n: SWEEPS[n] for n in ("converge", "main")}
+    sweeps["one_stage"] = {"train": [], "baseline_from": "converge", "against": "main", "title": "One stage"}
+    table = collect_tables(tmp_path, sweeps).read_text().split("### One stage")[1]
+    notes = [line for line in table.splitlines() if " of `main` " in line]
+    assert len(notes) == 1 and notes[0].startswith("Ret-C here against Ret-C of `main` (training seeds 0): ")
+    diff = -0.05 * two[:, -1].mean()
+    assert f"{(two * 0.95)[:, -1].mean():.3f} against {two[:, -1].mean():.3f} m at the final step" in notes[0]
+    mean, low, high = (float(v) for v in notes[0].split("95 % CI: ")[1].replace("[", "").replace("]", "")
+                       .replace(",", "").split()[:3])  # fmt: skip
+    assert mean == pytest.approx(diff, abs=5e-4) and low < mean < high < 0

@@ -336,6 +336,26 @@ def same_predictor_note(recs: list[dict], others: list[dict], pool: list[dict]) 
     return "".join(notes)
 
 
+def against_note(recs: list[dict], others: list[dict], sweep: str) -> str:
+    """Each head against the same head (same B, no memory) of ``sweep`` trained with the same seeds: the paired
+    difference of their final-step minADE over the validation scenarios (e.g. one stage against two stages)."""
+    notes = []
+    for head in sorted({r["head"] for r in recs if not is_baseline(r) and not r.get("memory")}, key=figures.head_rank):
+        runs = [r for r in recs if r["head"] == head and not r.get("memory")]
+        same = [o for o in others if o["head"] == head and not o.get("memory") and o["B"] == runs[0]["B"]
+                and o.get("seed", 0) in {r.get("seed", 0) for r in runs}]  # fmt: skip
+        runs = [r for r in runs if r.get("seed", 0) in {o.get("seed", 0) for o in same}]
+        if not runs:
+            continue
+        seeds = ", ".join(str(s) for s in sorted({r.get("seed", 0) for r in runs}))
+        final = {name: mean_std([r["minADE"][-1] for r in rs])[0] for name, rs in (("here", runs), ("there", same))}
+        cell = difference_cell(runs, same)
+        notes.append(f"\n{head_label(head)} here against {head_label(head)} of `{sweep}` (training seeds {seeds}): "
+                     f"{final['here']:.3f} against {final['there']:.3f} m at the final step"
+                     + (f"; paired difference, 95 % CI: {cell} m." if cell else "."))  # fmt: skip
+    return "".join(notes)
+
+
 def collect_tables(results_dir: Path, sweeps: dict | None = None, caption: str = "") -> Path:
     """Write ``tables.md`` and the figures into ``results_dir`` from its published runs; return the tables' path."""
     records = load_records(results_dir)
@@ -398,6 +418,8 @@ def collect_tables(results_dir: Path, sweeps: dict | None = None, caption: str =
                 parts.append(repeats_of(d, shown, pool))
             if spec.get("same_predictor"):
                 parts[-1] += same_predictor_note(shown, records.get(spec["same_predictor"], []), pool)
+            if spec.get("against"):
+                parts[-1] += against_note(shown, records.get(spec["against"], []), spec["against"])
     path = results_dir / "tables.md"
     path.write_text("\n".join(parts))
     return path

@@ -16,7 +16,8 @@ A sweep is a mapping (``conf/tables.yaml`` documents the keys):
   into the sweep's results (tables/drivers.py), and its table shows what the gain follows; ``repeats: true``: a
   main table is followed by whether its heads' gain repeats in an agent's next window (from the sample ids alone);
   ``same_predictor: <sweep>``: by whether it repeats in that sweep's run of the same seed and head (its heads
-  trained again with another ``head_seed`` on the same frozen predictor);
+  trained again with another ``head_seed`` on the same frozen predictor); ``against: <sweep>``: by each head's paired
+  difference to the same head of that sweep, seed by seed (one stage against two stages);
 * ``seeds: all`` runs every seed of the profile, ``seeds: [2]`` those of the profile's it lists (default: the
   profile's first only); ``into``: the directory (default: name);
 * ``threads: N``: the torch threads of each of its training jobs (default 1). Fixed by the plan, not by the machine,
@@ -43,7 +44,7 @@ from retrospect.errors import RetrospectError
 PARTIAL_METRICS = "metrics.partial.json"
 
 SWEEP_KEYS = {"train", "eval", "of", "heads_only", "rungs", "from_epoch", "seeds", "threads", "into", "table", "title",
-              "baseline_from", "reference", "drivers", "repeats", "same_predictor"}  # fmt: skip
+              "baseline_from", "reference", "drivers", "repeats", "same_predictor", "against"}  # fmt: skip
 
 
 class PlanError(RetrospectError, KeyError):
