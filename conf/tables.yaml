@@ -87,6 +87,12 @@ sweeps:
     baseline_from: converge
     against: main  # the same head trained in two stages on the converged predictor of the same seed
     title: "One stage at the converged budget: LAformer and head trained together from scratch (experiment=sumo_converge)"
+  blank_one_stage:
+    eval: ["eval.blank_buffer=true"]
+    of: one_stage
+    heads_only: true
+    baseline_from: converge
+    title: "Diagnostic: the one-stage heads with the error buffer hidden (what the buffer adds inside a jointly trained model)"
   physics_retro:
     train: ["experiment=sumo_retro", "model=physics_fan", "head=ret_s,ret_c"]
     baseline_from: physics

@@ -420,6 +420,7 @@ def collect_tables(results_dir: Path, sweeps: dict | None = None, caption: str =
                 parts[-1] += same_predictor_note(shown, records.get(spec["same_predictor"], []), pool)
             if spec.get("against"):
                 parts[-1] += against_note(shown, records.get(spec["against"], []), spec["against"])
+            parts[-1] = parts[-1].rstrip("\n") + "\n"  # a blank line after the notes, before the next table
     path = results_dir / "tables.md"
     path.write_text("\n".join(parts))
     return path

@@ -1,0 +1,4 @@
+- data=sumo
+- ckpt_path='/work/persist/tables/full/one_stage/head=ret_c,seed=0/checkpoints/epoch012.ckpt'
+- eval.blank_buffer=true
+- seed=0
