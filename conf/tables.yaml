@@ -92,6 +92,7 @@ sweeps:
     of: one_stage
     heads_only: true
     baseline_from: converge
+    against: one_stage  # the same model with its buffer shown: what the buffer adds
     title: "Diagnostic: the one-stage heads with the error buffer hidden (what the buffer adds inside a jointly trained model)"
   physics_retro:
     train: ["experiment=sumo_retro", "model=physics_fan", "head=ret_s,ret_c"]
