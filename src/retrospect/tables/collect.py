@@ -342,16 +342,15 @@ def against_note(recs: list[dict], others: list[dict], sweep: str) -> str:
     notes = []
     for head in sorted({r["head"] for r in recs if not is_baseline(r) and not r.get("memory")}, key=figures.head_rank):
         runs = [r for r in recs if r["head"] == head and not r.get("memory")]
-        same = [o for o in others if o["head"] == head and not o.get("memory") and o["B"] == runs[0]["B"]
-                and o.get("seed", 0) in {r.get("seed", 0) for r in runs}]  # fmt: skip
-        runs = [r for r in runs if r.get("seed", 0) in {o.get("seed", 0) for o in same}]
-        if not runs:
+        same = [o for o in others if o["head"] == head and not o.get("memory") and o["B"] == runs[0]["B"]]
+        seeds = {r.get("seed", 0) for r in runs} & {o.get("seed", 0) for o in same}
+        if not seeds:
             continue
-        seeds = ", ".join(str(s) for s in sorted({r.get("seed", 0) for r in runs}))
-        final = {name: mean_std([r["minADE"][-1] for r in rs])[0] for name, rs in (("here", runs), ("there", same))}
+        runs, same = ([r for r in rs if r.get("seed", 0) in seeds] for rs in (runs, same))
+        here, there = (mean_std([r["minADE"][-1] for r in rs])[0] for rs in (runs, same))
         cell = difference_cell(runs, same)
-        notes.append(f"\n{head_label(head)} here against {head_label(head)} of `{sweep}` (training seeds {seeds}): "
-                     f"{final['here']:.3f} against {final['there']:.3f} m at the final step"
+        notes.append(f"\n{head_label(head)} here against {head_label(head)} of `{sweep}` (training seeds "
+                     f"{', '.join(map(str, sorted(seeds)))}): {here:.3f} against {there:.3f} m at the final step"
                      + (f"; paired difference, 95 % CI: {cell} m." if cell else "."))  # fmt: skip
     return "".join(notes)
 
