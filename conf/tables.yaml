@@ -139,6 +139,11 @@ sweeps:
     of: [converge_dense, dense]
     reference: [converge_dense, dense]
     title: "Out-of-distribution on dense traffic: the target's leaders missed in every step"
+  ood_all_dense:  # how much the dense predictor uses its neighbours at all
+    eval: ["eval.agent_dropout=1.0"]
+    of: [converge_dense, dense]
+    reference: [converge_dense, dense]
+    title: "Out-of-distribution on dense traffic, extreme: every non-target agent missed in every step"
   # ---- SUMO, Argoverse-like (10 Hz, 1.6 s history, 3 s future, R=5, K=6), LAformer Argoverse preset (Table II) ----
   physics_av:
     eval: [["data=sumo_av", "model=constant_velocity", "K=1"], ["data=sumo_av", "model=physics_fan", "K=6"]]
@@ -190,6 +195,11 @@ sweeps:
     of: [converge_interaction, interaction]
     reference: [converge_interaction, interaction]
     title: "Out-of-distribution on INTERACTION: the target's leaders missed in every step"
+  ood_all_interaction:  # how much the INTERACTION predictor uses its neighbours at all
+    eval: ["eval.agent_dropout=1.0"]
+    of: [converge_interaction, interaction]
+    reference: [converge_interaction, interaction]
+    title: "Out-of-distribution on INTERACTION, extreme: every non-target agent missed in every step"
   # ---- Latent memory (the paper's future work): LAformer model.memory=6 (the target states of its last 6 steps), ----
   # ---- alone and under Ret-C; memory trains with the predictor, so all four train in one stage, same recipe     ----
   memory:

@@ -265,6 +265,26 @@ def test_bootstrap_interval_and_pairing(tmp_path):
         bootstrap_interval(np.array([0.1, np.inf]))
 
 
+def test_compare_prints_each_runs_paired_difference_to_a_baseline_and_names_a_missing_run(tmp_path, capsys):
+    from retrospect.tables.compare import main
+
+    errors = scenario_errors(1.0, 0)
+    base = write_run(tmp_path, "diag", "in_distribution", "none", errors.mean(0).tolist(), per_scenario=errors)
+    missed = {"rollouts": 200, "rollouts_missing_agents": 150, "agents": 3000, "agents_missed": 300}
+    ood = write_run(tmp_path, "diag", "ood", "none", (errors.mean(0) + 0.2).tolist(), per_scenario=errors + 0.2,
+                    agents_missed=missed)  # fmt: skip
+    same = write_run(tmp_path, "diag", "same", "none", errors.mean(0).tolist(), per_scenario=errors)
+    assert main([str(base), str(ood), str(same)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    final = errors[:, -1].mean()
+    assert lines[0].endswith(f"final-step minADE {final:.3f} m (baseline)")
+    assert f"{100 * 0.2 / final:+.1f} %" in lines[1] and "+0.200 [+0.200, +0.200]" in lines[1]
+    assert "300 of 3,000 agents missed, in 150 of 200 rollouts" in lines[1]
+    assert "+0.000 [+0.000, +0.000] (contains 0)" in lines[2]
+    assert main([str(base), str(tmp_path / "gone")]) == 2
+    assert "gone/metrics.json not found" in capsys.readouterr().err
+
+
 def zero_mean_noise(shape, seed):
     noise = np.random.default_rng(100 + seed).normal(0, 0.05, shape)
     return noise - noise.mean(0)
