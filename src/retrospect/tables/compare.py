@@ -14,6 +14,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+from retrospect.cli_errors import one_line
 from retrospect.errors import RetrospectError
 from retrospect.tables.stats import Interval, bootstrap_interval, interval_text, paired_differences
 
@@ -69,9 +70,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         base, rows = compare(args.baseline, args.runs)
-    except RetrospectError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+    except RetrospectError as err:  # bad input: one line, as every command prints it (cli_errors)
+        print(one_line(err), file=sys.stderr)
+        return 1
     print(f"{args.baseline}: final-step minADE {base:.3f} m (baseline)")
     for row in rows:
         print(f"{row.run}: {row.minade:.3f} m ({100 * row.relative:+.1f} %), difference (m), 95 % CI: "
