@@ -1,0 +1,4 @@
+- data=sumo_dense
+- ckpt_path=/tmp/diag/dense_epoch004.ckpt
+- eval=ood
+- trainer.enable_progress_bar=false
