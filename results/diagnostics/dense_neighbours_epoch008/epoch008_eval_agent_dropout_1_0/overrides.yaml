@@ -1,0 +1,4 @@
+- data=sumo_dense
+- ckpt_path=/tmp/diag/dense_epoch008.ckpt
+- eval.agent_dropout=1.0
+- trainer.enable_progress_bar=false
