@@ -119,6 +119,10 @@ sweeps:
     reference: [converge, main]
     title: "Diagnostic: every agent that leads the target at some frame missed in every step (how much the leader is used)"
   # ---- SUMO with dense single-lane car-following (data=sumo_dense): where the leader matters ----
+  physics_dense:
+    eval: [["data=sumo_dense", "model=constant_velocity", "K=1"], ["data=sumo_dense", "model=physics_fan", "K=5"]]
+    table: physics
+    title: "Physics references on the dense single-lane SUMO validation set"
   converge_dense:
     threads: 2  # the chain waits for it: both cores (its numbers are those of 2 threads)
     train: ["experiment=sumo_converge", "data=sumo_dense"]

@@ -1,0 +1,5 @@
+- experiment=sumo_converge
+- data=sumo_dense
+- seed=0
+- resume=true
+- trainer.enable_progress_bar=false

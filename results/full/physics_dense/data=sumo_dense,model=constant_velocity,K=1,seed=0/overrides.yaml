@@ -1,0 +1,4 @@
+- data=sumo_dense
+- model=constant_velocity
+- K=1
+- seed=0

@@ -1,0 +1,4 @@
+- data=sumo_dense
+- model=physics_fan
+- K=5
+- seed=0
