@@ -1,0 +1,7 @@
+- experiment=sumo_retro
+- data=sumo_dense
+- head=ret_c
+- seed=0
+- system.predictor_checkpoint='/work/persist/tables/full/converge_dense/seed=0/checkpoints/epoch011.ckpt'
+- resume=true
+- trainer.enable_progress_bar=false
