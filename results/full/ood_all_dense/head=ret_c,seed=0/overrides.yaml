@@ -1,0 +1,4 @@
+- data=sumo_dense
+- ckpt_path='/work/persist/tables/full/dense/head=ret_c,seed=0/checkpoints/epoch019.ckpt'
+- eval.agent_dropout=1.0
+- seed=0

@@ -1,0 +1,4 @@
+- data=sumo_dense
+- ckpt_path='/work/persist/tables/full/converge_dense/seed=0/checkpoints/epoch011.ckpt'
+- eval.agent_dropout=1.0
+- seed=0
