@@ -279,7 +279,7 @@ def test_compare_prints_each_runs_paired_difference_to_a_baseline_and_names_a_mi
     final = errors[:, -1].mean()
     assert lines[0].endswith(f"final-step minADE {final:.3f} m (baseline)")
     assert f"{100 * 0.2 / final:+.1f} %" in lines[1] and "+0.200 [+0.200, +0.200]" in lines[1]
-    assert "300 of 3,000 agents missed, in 150 of 200 rollouts" in lines[1]
+    assert "300 of 3,000 non-target agents missed (10.0 %), in 150 of 200 rollouts" in lines[1]
     assert "+0.000 [+0.000, +0.000] (contains 0)" in lines[2]
     assert main([str(base), str(tmp_path / "gone")]) == 1
     assert capsys.readouterr().err.startswith(f"CompareError: {tmp_path / 'gone'}/metrics.json not found")

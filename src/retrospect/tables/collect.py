@@ -105,6 +105,13 @@ def difference_cell(runs: list[dict], base: list[dict]) -> str:
     return "" if iv is None else interval_text(iv)
 
 
+def missed_text(missed: dict) -> str:
+    """What an OOD evaluation hid (a metrics.json's ``agents_missed``), as the tables and ``compare`` write it."""
+    return (f"{missed['agents_missed']:,} of {missed['agents']:,} non-target agents missed "
+            f"({100 * missed['agents_missed'] / max(missed['agents'], 1):.1f} %), in "
+            f"{missed['rollouts_missing_agents']:,} of {missed['rollouts']:,} rollouts")  # fmt: skip
+
+
 def main_table(title: str, recs: list[dict], pool: list[dict], reference: list[dict] | None = None) -> str:
     """One row per configuration, physics references first; ``reference``: the in-distribution runs (OOD tables)."""
     lines = [f"### {title}", "",
@@ -134,9 +141,7 @@ def main_table(title: str, recs: list[dict], pool: list[dict], reference: list[d
     conv = first.get("metric_conventions", {})
     dropout = f"{first.get('agent_dropout', 0.0)} ({first.get('agent_dropout_select', 'random')})"
     if missed := next((r["agents_missed"] for r in recs if r.get("agents_missed")), None):  # the same for every model
-        dropout += (f": {missed['agents_missed']:,} of {missed['agents']:,} non-target agents missed "
-                    f"({100 * missed['agents_missed'] / max(missed['agents'], 1):.1f} %), in "
-                    f"{missed['rollouts_missing_agents']:,} of {missed['rollouts']:,} rollouts")  # fmt: skip
+        dropout += f": {missed_text(missed)}"
     trained = [r for r in recs if not r.get("physics")]
     seeds = sorted({r.get("seed", 0) for r in trained})
     epochs = {s: sorted({r["predictor_epochs"] for r in trained if r.get("seed", 0) == s and r.get("predictor_epochs")})

@@ -16,6 +16,7 @@ from pathlib import Path
 
 from retrospect.cli_errors import one_line
 from retrospect.errors import RetrospectError
+from retrospect.tables.collect import missed_text
 from retrospect.tables.stats import Interval, bootstrap_interval, interval_text, paired_differences
 
 
@@ -55,14 +56,6 @@ def compare(baseline: Path, runs: list[Path]) -> tuple[float, list[Comparison]]:
     return base, rows
 
 
-def missed_text(missed: dict | None) -> str:
-    """What an OOD evaluation hid (its metrics.json's ``agents_missed``), or nothing."""
-    if not missed:
-        return ""
-    return (f"; {missed['agents_missed']:,} of {missed['agents']:,} agents missed, in {missed['rollouts_missing_agents']:,} "
-            f"of {missed['rollouts']:,} rollouts")  # fmt: skip
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m retrospect.tables.compare", description=__doc__.split("\n\n")[0])
     parser.add_argument("baseline", type=Path, help="the run every other is compared with")
@@ -75,8 +68,9 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     print(f"{args.baseline}: final-step minADE {base:.3f} m (baseline)")
     for row in rows:
+        missed = f"; {missed_text(row.agents_missed)}" if row.agents_missed else ""
         print(f"{row.run}: {row.minade:.3f} m ({100 * row.relative:+.1f} %), difference (m), 95 % CI: "
-              f"{interval_text(row.difference)}{missed_text(row.agents_missed)}")  # fmt: skip
+              f"{interval_text(row.difference)}{missed}")  # fmt: skip
     return 0
 
 
