@@ -229,6 +229,7 @@ sweeps:
   blank_memory_interaction:
     eval: ["eval.blank_buffer=true"]
     of: memory_interaction
+    baseline_from: memory_interaction  # seed 1's baseline: its blank evaluation is its own (no buffer to hide)
     title: "Diagnostic: the INTERACTION memory sweep with the error buffer hidden"
 hydra:
   run:

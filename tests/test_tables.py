@@ -364,7 +364,7 @@ def test_every_table_kind_with_seeds_intervals_and_physics_rows(tmp_path):
     longer = f"the next shorter one (paired, final-step minADE, m): B=1 -> 6 {-0.1 * base0[:, -1].mean():+.3f} ["
     assert longer in buffer
     assert "Training seed 0 (mean" in buffer and "Training seeds 0, 1, 2 (mean" in main  # which seeds, not just how many
-    assert "predictor trained 9 (seed 0), 9 (seed 1), 9 (seed 2) epochs" in main  # each seed's own budget
+    assert "predictor checkpoint after 9 (seed 0), 9 (seed 1), 9 (seed 2) epochs" in main  # each seed's own budget
     assert text.split("### Physics")[1].split("###")[0].rstrip().endswith("Nothing trained.")  # no seeds, no interval
     # and the physics reference first in the curve, budget and buffer tables too (a value in each of its columns)
     rows = {"Converged": "| - | 4.900 | - | - |", "Budget": "| 4.900 | - | - | - | - | - | - |"}
@@ -544,3 +544,24 @@ def test_a_one_stage_head_is_compared_with_the_same_head_in_two_stages_seed_by_s
     mean, low, high = (float(v) for v in notes[0].split("95 % CI: ")[1].replace("[", "").replace("]", "")
                        .replace(",", "").split()[:3])  # fmt: skip
     assert mean == pytest.approx(diff, abs=5e-4) and low < mean < high < 0
+
+
+def test_a_seed_without_its_own_baseline_borrows_it_and_is_never_paired_with_another_seeds(tmp_path):
+    # a diagnostic sweep evaluated seed 0's baseline again but not seed 1's: seed 1's comes from baseline_from
+    seed0, seed1 = scenario_errors(0.8, 0), scenario_errors(1.0, 1)
+    for sweep in ("memory", "blank"):
+        write_run(tmp_path, sweep, "head=none,seed=0", "none", seed0.mean(0).tolist(), per_scenario=seed0)
+        for seed, errors in ((0, seed0), (1, seed1)):
+            write_run(tmp_path, sweep, f"head=ret_c,seed={seed}", "ret_c", (errors * 1.1).mean(0).tolist(), seed=seed,
+                      per_scenario=errors * 1.1)  # fmt: skip
+    write_run(tmp_path, "memory", "head=none,seed=1", "none", seed1.mean(0).tolist(), seed=1, per_scenario=seed1)
+    sweeps = {"memory": {"train": [], "title": "Memory"}, "blank": {"eval": [], "title": "Hidden"}}
+    alone = collect_tables(tmp_path, sweeps).read_text().split("### Hidden")[1]
+    ret_c = next(line for line in alone.splitlines() if line.startswith("| Ret-C"))
+    assert ret_c.split(" | ")[6] == ""  # seed 1 has no baseline here: no interval, rather than one against seed 0's
+    sweeps["blank"]["baseline_from"] = "memory"
+    hidden = collect_tables(tmp_path, sweeps).read_text().split("### Hidden")[1]
+    baseline = next(line for line in hidden.splitlines() if line.startswith("| baseline"))
+    ret_c = next(line for line in hidden.splitlines() if line.startswith("| Ret-C"))
+    assert "| 2 | " in baseline and "| +10.0 % |" in ret_c and "| 1.10 / 1.10 / 1.10 |" in ret_c
+    assert ret_c.split(" | ")[6].startswith("+0.0")  # paired seed by seed: 10 % of each seed's own errors

@@ -87,14 +87,18 @@ def baseline_of(runs: list[dict], pool: list[dict]) -> list[dict]:
     return [r for r in base if r.get("seed") in seeds] or base
 
 
-def seed_pairs(runs: list[dict], base: list[dict]) -> list[tuple[Path, Path]]:
+def seed_pairs(runs: list[dict], base: list[dict]) -> list[tuple[Path, Path]] | None:
+    """Each run with the baseline of its own training seed; None where a run's seed has none (a difference to
+    another seed's baseline is not paired: the scenarios are the same, the predictor is not)."""
     by_seed = {b.get("seed"): b for b in base}
-    return [(Path(r["run_dir"]), Path((by_seed.get(r.get("seed")) or base[0])["run_dir"])) for r in runs]
+    if any(r.get("seed") not in by_seed for r in runs):
+        return None
+    return [(Path(r["run_dir"]), Path(by_seed[r.get("seed")]["run_dir"])) for r in runs]
 
 
 def difference_interval(runs: list[dict], base: list[dict]) -> Interval | None:
     """The paired bootstrap 95 % interval of the runs' final-step minADE difference to their baseline (same seeds,
-    same validation scenarios); None where the per-scenario files are missing."""
+    same validation scenarios); None where the per-scenario files or a seed's baseline are missing."""
     diff = paired_differences(seed_pairs(runs, base))
     return None if diff is None else bootstrap_interval(diff)
 
@@ -153,7 +157,7 @@ def main_table(title: str, recs: list[dict], pool: list[dict], reference: list[d
                   "minADE difference to the baseline." if seeds else " Nothing trained.")  # fmt: skip
     lines += ["", f"Data `{first['dataset']}`, split `val`, agent dropout {dropout}"
               + (", buffer hidden (diagnostic)" if first.get("blank_buffer") else "")
-              + (f"; predictor trained {epochs_text} epochs" if epochs_text else "")
+              + (f"; predictor checkpoint after {epochs_text} epochs" if epochs_text else "")
               + f"; metric conventions {conv}." + seeds_text]
     return "\n".join(lines + [n for n in notes if n] + [""])
 
@@ -410,7 +414,8 @@ def collect_tables(results_dir: Path, sweeps: dict | None = None, caption: str =
             figures.plot_buffer(heads, base, _refs(physics, recs), fig_dir / f"{d}.png", title)
         else:
             refs = _refs(physics, recs)
-            extra = [r for r in borrowed if is_baseline(r) and not any(is_baseline(x) for x in recs)
+            have = {r.get("seed", 0) for r in recs if is_baseline(r)}  # a seed's own baseline, where the sweep has it
+            extra = [r for r in borrowed if is_baseline(r) and r.get("seed", 0) not in have
                      and not any(r is x for x in refs)]  # a physics baseline is a reference row already
             own = {r.get("seed", 0) for r in recs}  # the baseline row of the table's own seeds, where it has them
             shown = recs + ([r for r in extra if r.get("seed", 0) in own] or extra)

@@ -33,8 +33,11 @@ def load_per_scenario(run_dir: Path) -> tuple[np.ndarray, np.ndarray] | None:
         return d["source_ids"], d["minADE"]
 
 
-def paired_differences(pairs: list[tuple[Path, Path]], step: int = -1) -> np.ndarray | None:
-    """Per scenario, ``model - baseline`` minADE at ``step``, averaged over the seed pairs (same scenarios)."""
+def paired_differences(pairs: list[tuple[Path, Path]] | None, step: int = -1) -> np.ndarray | None:
+    """Per scenario, ``model - baseline`` minADE at ``step``, averaged over the seed pairs (same scenarios); None
+    where there are no pairs or a run's per-scenario file is missing."""
+    if not pairs:
+        return None
     diffs, ids = [], None
     for model_dir, base_dir in pairs:
         a, b = load_per_scenario(model_dir), load_per_scenario(base_dir)
