@@ -16,6 +16,8 @@
 #                    trained again with another head_seed on the same frozen predictor)
 #   against: <sweep> ... and by each head's paired difference to the same head and seed of that sweep (one stage
 #                    against two stages)
+#   bootstrap: track its intervals resample whole tracks (all their windows together), not rollouts: for data
+#                    whose windows of one track overlap (default: scenario)
 #   table: main | curve | budget | buffer | physics; title; baseline_from: sweeps whose head=none runs a table
 #   without its own baseline compares with; reference: the in-distribution sweeps of an OOD table
 # The profile (conf/profile/) picks the experiments, seeds and budgets; runs go to out_dir (not tracked), their
@@ -168,6 +170,23 @@ sweeps:
     of: argoverse
     baseline_from: converge_av
     title: "Diagnostic: the Argoverse-like heads with the buffer hidden"
+  # ---- real nuScenes: the v1.0-mini scenes of the shared data (data=scenarionet, official mini split) ----
+  physics_nuscenes:
+    eval: [["data=scenarionet", "model=constant_velocity", "K=1"], ["data=scenarionet", "model=constant_velocity_heading", "K=1"],
+           ["data=scenarionet", "model=physics_fan", "K=5"], ["data=scenarionet", "model=physics_oracle", "K=1"]]
+    table: physics
+    title: "Physics references on real nuScenes (v1.0-mini, its 2 mini_val scenes): constant velocity, the devkit's ConstantVelocityHeading and PhysicsOracle (an upper bound: it picks by the ground truth), the fan"
+  physics_retro_nuscenes:
+    train: ["experiment=nuscenes_mini_retro", "head=ret_s,ret_c"]
+    baseline_from: physics_nuscenes
+    bootstrap: track  # a window at every sample (hop 1): 649 overlapping windows of 67 tracks
+    title: "Real nuScenes (v1.0-mini): retrospection on top of the physics fan, trained on the 8 mini_train scenes"
+  blank_nuscenes:
+    eval: ["eval.blank_buffer=true"]
+    of: physics_retro_nuscenes
+    baseline_from: physics_nuscenes
+    bootstrap: track
+    title: "Diagnostic: the nuScenes heads on the physics fan with the error buffer hidden (what is left is refinement)"
   # ---- INTERACTION (real drone recordings, 10 Hz, R=7 steps 0.5 s apart, K=6), all shared locations ----
   physics_interaction:
     eval: [["data=interaction_cpu", "model=constant_velocity", "K=1"], ["data=interaction_cpu", "model=physics_fan", "K=6"]]

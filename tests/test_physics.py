@@ -109,6 +109,8 @@ DEVKIT_PATHS = {  # our KINEMATIC_MODELS order
 @pytest.mark.parametrize("missing", [(), (3,), (2, 3), (1, 2, 3)])
 def test_kinematic_modes_and_oracle_match_the_devkit_at_2hz(missing):
     history, future, current, dt = 4, 12, 4, 0.5
+    cvh = system("constant_velocity_heading", 1).predictor
+    assert (cvh.history_len, cvh.future_len, cvh.dt) == (history, future, dt)
     chosen = set()
     for seed in range(8):
         xy, heading = synthetic_track(seed, current + 1 + future, dt)
@@ -125,8 +127,7 @@ def test_kinematic_modes_and_oracle_match_the_devkit_at_2hz(missing):
         np.testing.assert_allclose(got.loc[0].numpy(), expected, atol=2e-3)
         np.testing.assert_allclose(got.aux["state"].speed.item(), kin[6], rtol=1e-4, atol=1e-4)
 
-        cv = PhysicsPredictor(num_modes=1, future_len=future, history_len=history, dt=dt, fan=[FanMode()],
-                              speed_estimate="backward")(inputs)
+        cv = cvh(inputs)  # conf/model/constant_velocity_heading.yaml
         cv_devkit = devkit.ConstantVelocityHeading(6.0, helper)(token).prediction[0]
         np.testing.assert_allclose(cv.loc[0, 0].numpy(), to_frame(cv_devkit, pose), atol=2e-3)
 
@@ -264,8 +265,8 @@ def test_wrong_history_length_is_a_named_error():
 
 
 # -- configs and the closed-loop system -------------------------------------------------------------------------
-@pytest.mark.parametrize("model,k", [("constant_velocity", 1), ("physics_fan", 5), ("physics_fan", 6),
-                                     ("physics_oracle", 1)])  # fmt: skip
+@pytest.mark.parametrize("model,k", [("constant_velocity", 1), ("constant_velocity_heading", 1), ("physics_fan", 5),
+                                     ("physics_fan", 6), ("physics_oracle", 1)])  # fmt: skip
 def test_configs_compose_with_a_head_on_a_frozen_predictor_and_no_checkpoint(model, k):
     cfg = compose_train([f"model={model}", f"K={k}", "head=ret_c", "system.freeze_predictor=true", "B=3"])
     assert cfg.system.predictor_checkpoint is None

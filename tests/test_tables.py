@@ -265,6 +265,32 @@ def test_bootstrap_interval_and_pairing(tmp_path):
         bootstrap_interval(np.array([0.1, np.inf]))
 
 
+def test_a_track_bootstrap_resamples_whole_tracks_of_overlapping_windows(tmp_path):
+    """20 tracks of 10 identical windows: resampled by window the interval is ~sqrt(10) too narrow; by track it is
+    exactly the bootstrap of the 20 track means (equal sizes: the same draws)."""
+    per_track = np.random.default_rng(1).normal(-0.1, 0.2, 20)
+    diff, tracks = np.repeat(per_track, 10), np.repeat([f"scene/{t:02d}" for t in range(20)], 10)
+    by_track = bootstrap_interval(diff, clusters=tracks)
+    same = bootstrap_interval(per_track)
+    assert (by_track.mean, by_track.low, by_track.high) == pytest.approx((same.mean, same.low, same.high), abs=1e-12)
+    by_window = bootstrap_interval(diff)
+    assert 2.5 < (by_track.high - by_track.low) / (by_window.high - by_window.low) < 4.5
+    # the sweep key: its table's interval and caption
+    ids = np.array([f"sumo/val/{t:03d}@{w}" for t in range(20) for w in range(10)])
+    errors = np.stack([np.full(200, 1.0)] * 3, -1)
+    for name, head, err in (("base", "none", errors), ("head=ret_c,seed=0", "ret_c", errors + diff[:, None])):
+        d = tmp_path / ("physics" if head == "none" else "retro") / name
+        d.mkdir(parents=True)
+        (d / "metrics.json").write_text(json.dumps({
+            "dataset": "sumo", "head": head, "model": "Fan", "K": 5, "B": 6, "R": 3, "split": "val", "seed": 0,
+            "agent_dropout": 0.0, "minADE": err.mean(0).tolist(), "minFDE": [2, 2, 2], "MR": [0.5] * 3}))  # fmt: skip
+        np.savez(d / "per_scenario.npz", source_ids=ids, minADE=err.astype(np.float32))
+    retro = {"train": [], "baseline_from": "physics", "title": "Retro", "bootstrap": "track"}
+    text = collect_tables(tmp_path, {"physics": SWEEPS["physics"], "retro": retro}).read_text().split("### Retro")[1]
+    assert f"[{by_track.low:+.3f}, {by_track.high:+.3f}]" in text
+    assert "2,000 resamples of the validation tracks, all windows of a track together" in text
+
+
 def test_compare_prints_each_runs_paired_difference_to_a_baseline_and_names_a_missing_run(tmp_path, capsys):
     from retrospect.tables.compare import main
 
@@ -311,6 +337,20 @@ def test_a_head_on_a_physics_predictor_is_compared_with_it_and_its_row_comes_onc
     rows = [line for line in table.splitlines() if line.startswith("| ")][1:]  # below the header
     assert [r.split(" | ")[0] for r in rows] == ["| physics: physics_fan (K=5)", "| Ret-C"]
     assert "| 1 |" in rows[0] and "-40.0 %" in rows[1]
+
+
+def test_physics_references_of_one_class_and_k_are_rows_of_their_own(tmp_path):
+    """Constant velocity, the devkit's ConstantVelocityHeading and PhysicsOracle are one class with K=1: each is its
+    own row by its config, never one row with two "seeds"."""
+    for name, final in (("constant_velocity", 4.8), ("constant_velocity_heading", 5.0), ("physics_oracle", 3.1)):
+        write_run(tmp_path, "physics", f"model={name},K=1,seed=0", "none", [final - 0.2, final - 0.1, final],
+                  model="PhysicsPredictor", K=1)  # fmt: skip
+    table = collect_tables(tmp_path, {"physics": SWEEPS["physics"]}).read_text()
+    rows = [line for line in table.splitlines() if line.startswith("| physics:")]
+    assert [r.split(" | ")[0] for r in rows] == ["| physics: constant_velocity (K=1)",
+                                                 "| physics: constant_velocity_heading (K=1)",
+                                                 "| physics: physics_oracle (K=1)"]  # fmt: skip
+    assert [r.split(" | ")[3:5] for r in rows] == [["1", "4.800"], ["1", "5.000"], ["1", "3.100"]]
 
 
 def test_every_table_kind_with_seeds_intervals_and_physics_rows(tmp_path):

@@ -28,8 +28,10 @@ from retrospect.tables.stats import (
     bounds,
     change_of_differences,
     interval_text,
+    load_per_scenario,
     mean_std,
     paired_differences,
+    track_ids,
 )
 
 
@@ -61,10 +63,13 @@ def load_records(results_dir: Path) -> dict[str, list[dict]]:
 
 
 def group(recs: list[dict]) -> dict[tuple, list[dict]]:
-    """Runs of the same configuration (model, head, B, K, memory) over seeds."""
+    """Runs of the same configuration (model, head, B, K, memory) over seeds; a physics reference's model is its
+    config (several share one class: constant velocity, the devkit's, PhysicsOracle)."""
     out: dict[tuple, list[dict]] = defaultdict(list)
     for r in recs:
-        out[(r.get("physics", False), r.get("model"), r["head"], r["B"], r["K"], r.get("memory", 0))].append(r)
+        physics = r.get("physics", False)
+        model = figures.physics_label(r) if physics else r.get("model")
+        out[(physics, model, r["head"], r["B"], r["K"], r.get("memory", 0))].append(r)
     return dict(sorted(out.items(), key=lambda kv: (not kv[0][0], figures.head_rank(kv[0][2]), kv[0][3], kv[0][5])))
 
 
@@ -99,8 +104,12 @@ def seed_pairs(runs: list[dict], base: list[dict]) -> list[tuple[Path, Path]] | 
 def difference_interval(runs: list[dict], base: list[dict]) -> Interval | None:
     """The paired bootstrap 95 % interval of the runs' final-step minADE difference to their baseline (same seeds,
     same validation scenarios); None where the per-scenario files or a seed's baseline are missing."""
-    diff = paired_differences(seed_pairs(runs, base))
-    return None if diff is None else bootstrap_interval(diff)
+    pairs = seed_pairs(runs, base)
+    diff = paired_differences(pairs)
+    if diff is None:
+        return None
+    by_track = runs[0].get("bootstrap") == "track"  # the sweep's `bootstrap: track` (overlapping windows)
+    return bootstrap_interval(diff, clusters=track_ids(load_per_scenario(pairs[0][0])[0]) if by_track else None)
 
 
 def difference_cell(runs: list[dict], base: list[dict]) -> str:
@@ -152,8 +161,9 @@ def main_table(title: str, recs: list[dict], pool: list[dict], reference: list[d
               for s in seeds}  # fmt: skip
     epochs_text = ", ".join(f"{'/'.join(map(str, e))} (seed {s})" if len(seeds) > 1 else "/".join(map(str, e))
                             for s, e in epochs.items() if e)  # fmt: skip
+    unit = "tracks, all windows of a track together" if first.get("bootstrap") == "track" else "scenarios"
     seeds_text = (f" Training seed{'s' * (len(seeds) > 1)} {', '.join(map(str, seeds))} (mean ± std over seeds); the "
-                  "interval is a paired bootstrap (2,000 resamples of the validation scenarios) of the final-step "
+                  f"interval is a paired bootstrap (2,000 resamples of the validation {unit}) of the final-step "
                   "minADE difference to the baseline." if seeds else " Nothing trained.")  # fmt: skip
     lines += ["", f"Data `{first['dataset']}`, split `val`, agent dropout {dropout}"
               + (", buffer hidden (diagnostic)" if first.get("blank_buffer") else "")
@@ -374,6 +384,9 @@ def collect_tables(results_dir: Path, sweeps: dict | None = None, caption: str =
     physics = [r for d, recs in records.items() if specs.get(d, {}).get("table") == "physics" for r in recs]
     for r in physics:
         r["physics"] = True
+    for d, recs in records.items():  # the unit a sweep's intervals resample: each record carries its sweep's
+        for r in recs:
+            r["bootstrap"] = specs.get(d, {}).get("bootstrap", "scenario")
     shown = results_dir.resolve()
     shown = shown.relative_to(Path.cwd()) if shown.is_relative_to(Path.cwd()) else shown  # the same on every clone
     parts = ["# Results", "", f"Collected from `{shown}` by `python -m retrospect.tables stage=collect`."

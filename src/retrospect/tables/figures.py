@@ -65,7 +65,8 @@ def physics_label(r: dict) -> str:
 
 def physics_style(r: dict, i: int) -> dict:
     """The i-th physics reference's line: grey, each in its own dash pattern so the legend tells them apart."""
-    return {"ls": ("--", ":", "-.")[i % 3], "color": "0.5", "label": physics_label(r)}
+    dashes = ("--", ":", "-.", (0, (6, 2, 1, 2, 1, 2)))  # four references on real nuScenes
+    return {"ls": dashes[i % len(dashes)], "color": "0.5", "label": physics_label(r)}
 
 
 def plot_steps(recs: list[dict], physics: list[dict], path: Path, title: str,

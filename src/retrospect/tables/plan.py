@@ -21,7 +21,8 @@ A sweep is a mapping (``conf/tables.yaml`` documents the keys):
 * ``seeds: all`` runs every seed of the profile, ``seeds: [2]`` those of the profile's it lists (default: the
   profile's first only); ``into``: the directory (default: name);
 * ``threads: N``: the torch threads of each of its training jobs (default 1). Fixed by the plan, not by the machine,
-  because the numbers of a CPU training depend on it (reductions split per thread): a rerun gives the record's numbers.
+  because the numbers of a CPU training depend on it (reductions split per thread): a rerun gives the record's numbers;
+* ``bootstrap: track``: its tables' intervals resample whole tracks, not rollouts (where a track's windows overlap).
 
 Job names are the swept overrides (``head=ret_c,seed=0``; ``epochs=4,...`` on a rung), so a job's directory is
 known before it runs: a finished one (its ``metrics.json``) is skipped, an interrupted one resumes. The sources are
@@ -44,7 +45,7 @@ from retrospect.errors import RetrospectError
 PARTIAL_METRICS = "metrics.partial.json"
 
 SWEEP_KEYS = {"train", "eval", "of", "heads_only", "rungs", "from_epoch", "seeds", "threads", "into", "table", "title",
-              "baseline_from", "reference", "drivers", "repeats", "same_predictor", "against"}  # fmt: skip
+              "baseline_from", "reference", "drivers", "repeats", "same_predictor", "against", "bootstrap"}  # fmt: skip
 
 
 class PlanError(RetrospectError, KeyError):

@@ -91,13 +91,26 @@ def interval_text(iv: Interval) -> str:
     return f"{iv.mean:+.3f} {bounds(iv)}"
 
 
-def bootstrap_interval(diff: np.ndarray, level: float = 0.95, resamples: int = 2000, seed: int = 0) -> Interval:
-    """Percentile bootstrap interval of the mean of paired per-scenario differences (scenarios resampled)."""
+def track_ids(source_ids: np.ndarray) -> np.ndarray:
+    """The track of each rollout (its source id without the window's ``@<step>``)."""
+    return np.array([str(i).rpartition("@")[0] or str(i) for i in source_ids])
+
+
+def bootstrap_interval(diff: np.ndarray, level: float = 0.95, resamples: int = 2000, seed: int = 0,
+                       clusters: np.ndarray | None = None) -> Interval:  # fmt: skip
+    """Percentile bootstrap interval of the mean of paired per-scenario differences: scenarios resampled, or with
+    ``clusters`` (a label per scenario, e.g. ``track_ids``) whole clusters, for windows that overlap in time."""
     if not np.isfinite(diff).all():
         raise NonFiniteError(f"{int((~np.isfinite(diff)).sum())} of {len(diff)} paired differences are not finite")
     rng = np.random.default_rng(seed)
-    idx = rng.integers(0, len(diff), size=(resamples, len(diff)))
-    means = diff[idx].mean(axis=1)
+    if clusters is None:
+        idx = rng.integers(0, len(diff), size=(resamples, len(diff)))
+        means = diff[idx].mean(axis=1)
+    else:  # the mean over the rollouts of the drawn clusters
+        _, label = np.unique(clusters, return_inverse=True)
+        sums, counts = np.bincount(label, weights=diff), np.bincount(label)
+        idx = rng.integers(0, len(sums), size=(resamples, len(sums)))
+        means = sums[idx].sum(axis=1) / counts[idx].sum(axis=1)
     tail = (1 - level) / 2
     return Interval(float(diff.mean()), float(np.quantile(means, tail)), float(np.quantile(means, 1 - tail)))
 

@@ -1,0 +1,4 @@
+- data=scenarionet
+- model=constant_velocity_heading
+- K=1
+- seed=0

@@ -1,0 +1,4 @@
+- data=scenarionet
+- model=physics_fan
+- K=5
+- seed=0

@@ -1,0 +1,4 @@
+- data=scenarionet
+- model=physics_oracle
+- K=1
+- seed=0
