@@ -1,0 +1,4 @@
+- data=scenarionet
+- ckpt_path='/work/persist/tables/full/physics_retro_nuscenes/head=ret_s,seed=0/checkpoints/epoch008.ckpt'
+- eval.blank_buffer=true
+- seed=0

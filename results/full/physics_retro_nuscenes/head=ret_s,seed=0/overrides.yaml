@@ -1,0 +1,5 @@
+- experiment=nuscenes_mini_retro
+- head=ret_s
+- seed=0
+- resume=true
+- trainer.enable_progress_bar=false
