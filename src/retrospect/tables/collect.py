@@ -106,10 +106,13 @@ def difference_interval(runs: list[dict], base: list[dict]) -> Interval | None:
     same validation scenarios); None where the per-scenario files or a seed's baseline are missing."""
     pairs = seed_pairs(runs, base)
     diff = paired_differences(pairs)
-    if diff is None:
-        return None
-    by_track = runs[0].get("bootstrap") == "track"  # the sweep's `bootstrap: track` (overlapping windows)
-    return bootstrap_interval(diff, clusters=track_ids(load_per_scenario(pairs[0][0])[0]) if by_track else None)
+    return None if diff is None else bootstrap_interval(diff, clusters=resampled_clusters(runs, pairs))
+
+
+def resampled_clusters(runs: list[dict], pairs: list[tuple[Path, Path]]):
+    """What the runs' intervals resample together: each scenario's track where their sweep says ``bootstrap: track``
+    (windows of a track that overlap in time), else None (each scenario alone)."""
+    return track_ids(load_per_scenario(pairs[0][0])[0]) if runs[0].get("bootstrap") == "track" else None
 
 
 def difference_cell(runs: list[dict], base: list[dict]) -> str:
@@ -208,8 +211,13 @@ def recovery_note(head: str, runs: list[dict], base: list[dict], reference: list
     if d_base <= 0 or (degradation is not None and degradation.contains_zero):
         return (f"\n{head_label(head)}: the baseline does not measurably degrade here ({d_base:+.3f} m{measured}), so "
                 "there is no share of a degradation to recover.")  # fmt: skip
-    change = change_of_differences(seed_pairs(runs, base), seed_pairs(ref_head, ref_base))
-    avoided = "" if change is None else f" ({-change.mean():+.3f} m, 95 % CI {bounds(bootstrap_interval(-change))})"
+    pairs = seed_pairs(runs, base)
+    change = change_of_differences(pairs, seed_pairs(ref_head, ref_base))
+    if change is None:
+        avoided = ""
+    else:
+        avoided_iv = bootstrap_interval(-change, clusters=resampled_clusters(runs, pairs))
+        avoided = f" ({-change.mean():+.3f} m, 95 % CI {bounds(avoided_iv)})"
     return (f"\n{head_label(head)}: the baseline degrades by {d_base:+.3f} m{measured} at the final step, "
             f"{head_label(head)} by {d_head:+.3f} m: it avoids {100 * (1 - d_head / d_base):.0f} % of the "
             f"degradation{avoided}.")  # fmt: skip
