@@ -192,6 +192,15 @@ sweeps:
     eval: [["data=interaction_cpu", "model=constant_velocity", "K=1"], ["data=interaction_cpu", "model=physics_fan", "K=6"]]
     table: physics
     title: "Physics references on the INTERACTION validation recordings"
+  physics_retro_interaction:  # real interactions: what the buffer corrects of a physics model there
+    train: ["experiment=interaction_retro", "model=physics_fan", "head=ret_s,ret_c"]
+    baseline_from: physics_interaction
+    title: "INTERACTION: retrospection on top of the physics fan (nothing but the head trains)"
+  blank_physics_interaction:
+    eval: ["eval.blank_buffer=true"]
+    of: physics_retro_interaction
+    baseline_from: physics_interaction
+    title: "Diagnostic: the heads on INTERACTION's physics fan with the error buffer hidden (what is left is refinement)"
   converge_interaction:
     threads: 2  # the chain waits for it: both cores (its numbers are those of 2 threads)
     train: ["experiment=interaction_converge"]
