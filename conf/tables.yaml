@@ -100,6 +100,11 @@ sweeps:
     train: ["experiment=sumo_retro", "model=physics_fan", "head=ret_s,ret_c"]
     baseline_from: physics
     title: "Retrospection on top of the physics fan (nothing but the head trains)"
+  blank_physics_retro:
+    eval: ["eval.blank_buffer=true"]
+    of: physics_retro
+    baseline_from: physics
+    title: "Diagnostic: the heads on the physics fan with the error buffer hidden (what is left is refinement)"
   ood:
     eval: ["eval=ood"]
     of: [converge, main]

@@ -2,7 +2,7 @@
 name: paper
 caption: "Profile `paper`: the paper's budgets on a GPU (trainer.accelerator=auto)."
 seeds: [0, 1, 2]
-experiments: [physics, converge, main, blank, budget, blank_budget, buffer, head_seed, one_stage, blank_one_stage, physics_retro, ood, ood_nearest, ood_all, ood_leader,
+experiments: [physics, converge, main, blank, budget, blank_budget, buffer, head_seed, one_stage, blank_one_stage, physics_retro, blank_physics_retro, ood, ood_nearest, ood_all, ood_leader,
               physics_dense, converge_dense, dense, ood_dense, ood_leader_dense, ood_all_dense, physics_av, converge_av, argoverse, blank_av, physics_nuscenes, physics_retro_nuscenes, blank_nuscenes, physics_interaction, physics_retro_interaction, blank_physics_interaction, converge_interaction, interaction,
               blank_interaction, ood_interaction, ood_leader_interaction, ood_all_interaction,
               memory, blank_memory, memory_warm, blank_memory_warm, memory_interaction, blank_memory_interaction]

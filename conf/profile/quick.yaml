@@ -6,7 +6,7 @@ seeds: [0]
 cores: 2  # jobs of any sweeps whose sources are done share 2 cores (start-up and data loading weigh)
 # The order is the priority (after the seed): what waits on a converged baseline soonest first, long one-stage
 # trainings last, since a run directory may not outlive the session that trains it.
-experiments: [physics, converge, main, blank, ood, ood_nearest, ood_all, ood_leader, budget, blank_budget, buffer, head_seed, physics_retro,
+experiments: [physics, converge, main, blank, ood, ood_nearest, ood_all, ood_leader, budget, blank_budget, buffer, head_seed, physics_retro, blank_physics_retro,
               physics_dense, converge_dense, dense, ood_dense, ood_leader_dense, ood_all_dense, physics_av, converge_av, argoverse, blank_av,
               physics_nuscenes, physics_retro_nuscenes, blank_nuscenes, physics_interaction, physics_retro_interaction, blank_physics_interaction, converge_interaction, interaction, blank_interaction, ood_interaction,
               ood_leader_interaction, ood_all_interaction, one_stage, blank_one_stage,
