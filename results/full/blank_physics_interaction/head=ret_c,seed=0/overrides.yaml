@@ -1,0 +1,4 @@
+- data=interaction
+- ckpt_path='/work/persist/tables/full/physics_retro_interaction/head=ret_c,seed=0/checkpoints/epoch018.ckpt'
+- eval.blank_buffer=true
+- seed=0

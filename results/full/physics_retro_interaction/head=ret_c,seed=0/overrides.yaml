@@ -1,0 +1,6 @@
+- experiment=interaction_retro
+- model=physics_fan
+- head=ret_c
+- seed=0
+- resume=true
+- trainer.enable_progress_bar=false
