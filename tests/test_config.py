@@ -55,7 +55,7 @@ def test_every_data_option_composes_and_instantiates(data, tmp_path):
 
 
 #: physics references (models/physics.py): a fixed number of modes, no parameters
-PHYSICS_K = {"constant_velocity": 1, "physics_fan": 5, "physics_oracle": 1}
+PHYSICS_K = {"constant_velocity": 1, "constant_velocity_heading": 1, "physics_fan": 5, "physics_oracle": 1}
 
 
 @pytest.mark.parametrize("model", options("model"))
