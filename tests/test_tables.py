@@ -53,6 +53,8 @@ def test_grid_expansion_and_job_names(tmp_path):
     assert jobs[1].overrides == ["experiment=x", "head=ret_s", "seed=1", "c=1", "trainer.max_epochs=2"]
     with pytest.raises(PlanError, match="exactly one of train/eval"):
         plan_sweep("bad", {"train": [], "eval": []}, [0], [], [], Runs(tmp_path))
+    with pytest.raises(PlanError, match="bootstrap must be 'scenario' or 'track', got 'tracks'"):
+        plan_sweep("bad", {"train": [], "bootstrap": "tracks"}, [0], [], [], Runs(tmp_path))
 
 
 def test_two_stage_sweeps_take_the_same_seeds_baseline_and_its_ladder(tmp_path):

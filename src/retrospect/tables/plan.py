@@ -249,6 +249,8 @@ def plan_sweep(name: str, spec, seeds: list[int], common: list[str], budget: lis
     if unknown or ("train" in spec) == ("eval" in spec):
         raise PlanError(f"sweep '{name}': give exactly one of train/eval and only keys {sorted(SWEEP_KEYS)}; "
                         f"got {sorted(spec)}")  # fmt: skip
+    if spec.get("bootstrap", "scenario") not in ("scenario", "track"):
+        raise PlanError(f"sweep '{name}': bootstrap must be 'scenario' or 'track', got {spec['bootstrap']!r}")
     if any(o.lstrip("+").startswith("data.limit_val=") for o in budget):
         raise PlanError(f"sweep '{name}': the profile's overrides (training budgets) set data.limit_val, but the runs a "
                         f"table pairs must see the same validation scenarios; set it in the profile's common")  # fmt: skip
