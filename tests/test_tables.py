@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 from dataclasses import replace
 from pathlib import Path
@@ -53,7 +54,7 @@ def test_grid_expansion_and_job_names(tmp_path):
     assert jobs[1].overrides == ["experiment=x", "head=ret_s", "seed=1", "c=1", "trainer.max_epochs=2"]
     with pytest.raises(PlanError, match="exactly one of train/eval"):
         plan_sweep("bad", {"train": [], "eval": []}, [0], [], [], Runs(tmp_path))
-    with pytest.raises(PlanError, match="bootstrap must be 'scenario' or 'track', got 'tracks'"):
+    with pytest.raises(PlanError, match=re.escape("bootstrap must be one of ['scenario', 'track'], got 'tracks'")):
         plan_sweep("bad", {"train": [], "bootstrap": "tracks"}, [0], [], [], Runs(tmp_path))
 
 

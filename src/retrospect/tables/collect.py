@@ -23,6 +23,8 @@ from retrospect.tables import figures
 from retrospect.tables.drivers import DRIVERS_FILE, drivers_table, head_seed_agreement, repeats_table, seed_agreement
 from retrospect.tables.record import stale_records
 from retrospect.tables.stats import (
+    BY_SCENARIO,
+    BY_TRACK,
     Interval,
     bootstrap_interval,
     bounds,
@@ -112,7 +114,7 @@ def difference_interval(runs: list[dict], base: list[dict]) -> Interval | None:
 def resampled_clusters(runs: list[dict], pairs: list[tuple[Path, Path]]):
     """What the runs' intervals resample together: each scenario's track where their sweep says ``bootstrap: track``
     (windows of a track that overlap in time), else None (each scenario alone)."""
-    return track_ids(load_per_scenario(pairs[0][0])[0]) if runs[0].get("bootstrap") == "track" else None
+    return track_ids(load_per_scenario(pairs[0][0])[0]) if runs[0].get("bootstrap") == BY_TRACK else None
 
 
 def difference_cell(runs: list[dict], base: list[dict]) -> str:
@@ -164,7 +166,7 @@ def main_table(title: str, recs: list[dict], pool: list[dict], reference: list[d
               for s in seeds}  # fmt: skip
     epochs_text = ", ".join(f"{'/'.join(map(str, e))} (seed {s})" if len(seeds) > 1 else "/".join(map(str, e))
                             for s, e in epochs.items() if e)  # fmt: skip
-    unit = "tracks, all windows of a track together" if first.get("bootstrap") == "track" else "scenarios"
+    unit = "tracks, all windows of a track together" if first.get("bootstrap") == BY_TRACK else "scenarios"
     seeds_text = (f" Training seed{'s' * (len(seeds) > 1)} {', '.join(map(str, seeds))} (mean ± std over seeds); the "
                   f"interval is a paired bootstrap (2,000 resamples of the validation {unit}) of the final-step "
                   "minADE difference to the baseline." if seeds else " Nothing trained.")  # fmt: skip
@@ -394,7 +396,7 @@ def collect_tables(results_dir: Path, sweeps: dict | None = None, caption: str =
         r["physics"] = True
     for d, recs in records.items():  # the unit a sweep's intervals resample: each record carries its sweep's
         for r in recs:
-            r["bootstrap"] = specs.get(d, {}).get("bootstrap", "scenario")
+            r["bootstrap"] = specs.get(d, {}).get("bootstrap", BY_SCENARIO)
     shown = results_dir.resolve()
     shown = shown.relative_to(Path.cwd()) if shown.is_relative_to(Path.cwd()) else shown  # the same on every clone
     parts = ["# Results", "", f"Collected from `{shown}` by `python -m retrospect.tables stage=collect`."

@@ -40,6 +40,7 @@ from pathlib import Path
 from omegaconf import DictConfig, ListConfig, OmegaConf
 
 from retrospect.errors import RetrospectError
+from retrospect.tables.stats import BOOTSTRAP_UNITS, BY_SCENARIO
 
 #: Where a training made again only partly (``Job.partial``) keeps its metrics: metrics.json marks a finished run.
 PARTIAL_METRICS = "metrics.partial.json"
@@ -249,8 +250,8 @@ def plan_sweep(name: str, spec, seeds: list[int], common: list[str], budget: lis
     if unknown or ("train" in spec) == ("eval" in spec):
         raise PlanError(f"sweep '{name}': give exactly one of train/eval and only keys {sorted(SWEEP_KEYS)}; "
                         f"got {sorted(spec)}")  # fmt: skip
-    if spec.get("bootstrap", "scenario") not in ("scenario", "track"):
-        raise PlanError(f"sweep '{name}': bootstrap must be 'scenario' or 'track', got {spec['bootstrap']!r}")
+    if spec.get("bootstrap", BY_SCENARIO) not in BOOTSTRAP_UNITS:
+        raise PlanError(f"sweep '{name}': bootstrap must be one of {list(BOOTSTRAP_UNITS)}, got {spec['bootstrap']!r}")
     if any(o.lstrip("+").startswith("data.limit_val=") for o in budget):
         raise PlanError(f"sweep '{name}': the profile's overrides (training budgets) set data.limit_val, but the runs a "
                         f"table pairs must see the same validation scenarios; set it in the profile's common")  # fmt: skip

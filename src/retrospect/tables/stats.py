@@ -9,6 +9,11 @@ import numpy as np
 
 from retrospect.errors import RetrospectError
 
+# What a sweep's ``bootstrap`` key may name: the unit its intervals resample. Rollouts by default; whole tracks where
+# a track's windows overlap in time (nuScenes: a window at every sample), so its windows are not counted as independent.
+BY_SCENARIO, BY_TRACK = "scenario", "track"
+BOOTSTRAP_UNITS = (BY_SCENARIO, BY_TRACK)
+
 
 class PairingError(RetrospectError, ValueError):
     """Two runs compared scenario by scenario were not evaluated on the same scenarios."""
