@@ -1,0 +1,4 @@
+- data=sumo
+- ckpt_path='/work/persist/tables/full/physics_retro/head=ret_s,seed=0/checkpoints/epoch016.ckpt'
+- eval.blank_buffer=true
+- seed=0
