@@ -17,6 +17,7 @@ import pytest
 from lightning.pytorch.trainer.connectors.data_connector import _get_distributed_sampler
 from lightning.pytorch.utilities.data import _is_dataloader_shuffled
 
+from commands import succeeded
 from commands import succeeded_in_subprocess as run
 from retrospect.errors import ConfigValueError
 from retrospect.train import check_process_launch
@@ -46,7 +47,8 @@ def runs(tiny_sumo, tmp_path_factory):
     tmp = tmp_path_factory.mktemp("ddp")
     run("retrospect.train", "trainer=ddp", "trainer.max_epochs=2", *TINY_RUN, *tiny_sumo, f"hydra.run.dir={tmp / 'train'}")
     checkpoint = json.loads((tmp / "train" / "metrics.json").read_text())["checkpoint"]
-    run("retrospect.eval", f"ckpt_path={checkpoint}", "logger=none", f"hydra.run.dir={tmp / 'eval1'}")
+    # one process needs no subprocess of its own: a fork of the tests' job server (bitwise one, test_job_server.py)
+    succeeded("retrospect.eval", f"ckpt_path={checkpoint}", "logger=none", f"hydra.run.dir={tmp / 'eval1'}")
     return tmp, checkpoint
 
 

@@ -5,11 +5,9 @@ are gone), and stage=collect works from the results folder alone."""
 from __future__ import annotations
 
 import json
-import os
 import re
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -17,21 +15,20 @@ import pandas as pd
 import pytest
 from scipy.stats import spearmanr
 
-ROOT = Path(__file__).resolve().parents[1]
+from commands import succeeded, succeeded_in_subprocess
 
 
-def tables(tmp: Path, *args: str) -> subprocess.CompletedProcess:
-    env = dict(os.environ, RETROSPECT_CACHE=str(tmp / "cache"), OMP_NUM_THREADS="1")
-    proc = subprocess.run([sys.executable, "-m", "retrospect.tables", "profile=smoke", f"out_dir={tmp / 'out'}",
-                           f"results_dir={tmp / 'results'}", *args], cwd=ROOT, env=env, capture_output=True,
-                          text=True, timeout=1200)  # fmt: skip
-    assert proc.returncode == 0, f"tables failed:\n{proc.stdout[-3000:]}\n{proc.stderr[-6000:]}"
-    return proc
+def tables(tmp: Path, *args: str, own_process: bool = False) -> subprocess.CompletedProcess:
+    """The smoke profile's command. A stage that runs jobs is a process of its own (it starts its forkserver of
+    jobs); the others, a fork of the tests' job server (tests/commands.py), which saves a start-up (~15 s) each."""
+    run = succeeded_in_subprocess if own_process else succeeded
+    return run("retrospect.tables", "profile=smoke", f"out_dir={tmp / 'out'}", f"results_dir={tmp / 'results'}", *args)
 
 
 @pytest.mark.slow
-def test_smoke_profile_writes_every_table_and_figure(tmp_path):
-    tables(tmp_path)
+def test_smoke_profile_writes_every_table_and_figure(tmp_path, monkeypatch):
+    monkeypatch.setenv("RETROSPECT_CACHE", str(tmp_path / "cache"))
+    tables(tmp_path, own_process=True)
     results = tmp_path / "results"
     text = (results / "tables.md").read_text()
     runs = sorted(results.glob("*/*/metrics.json"))
