@@ -17,9 +17,10 @@ overrides:
   memory: ["trainer.max_epochs=2", "data.limit_train=3000"]
   memory_warm: ["data.limit_train=2000"]  # 2 epochs (the experiment's) from the converge run's epoch-9 checkpoint
   memory_interaction: ["trainer.max_epochs=2"]
-  # The plateau recipe's Argoverse-like baseline needs ~18 epochs (~7.5 h here), more than two sessions: three such
-  # runs were lost with their machines (docs/FULL_PROFILE_LOG.md). A cosine over 8 epochs fits one and a bit.
-  converge_av: ["scheduler=cosine", "trainer.max_epochs=8"]
+  # The plateau recipe's Argoverse-like baseline needs ~18 epochs (~7.5 h here): three such runs, and a cosine over 8
+  # epochs, were lost with their machines (docs/FULL_PROFILE_LOG.md), which now last as little as one session. A
+  # cosine over 4 epochs (~1 h 45 min) and its heads fit one session: a budget-limited baseline, said in the README.
+  converge_av: ["scheduler=cosine", "trainer.max_epochs=4"]
 sweeps:
   # Run on seed 2, whose converged checkpoints were on the machine of sessions 17-20 (seed 0's were gone): the profile
   # re-makes what is on record instead of re-training seed 0's baseline for tables the README does not show.
