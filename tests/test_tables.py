@@ -363,7 +363,10 @@ def test_every_table_kind_with_seeds_intervals_and_physics_rows(tmp_path):
         d = write_run(tmp_path, "converge", f"seed={seed}", "none", base.mean(0).tolist(), seed=seed,
                       per_scenario=base, predictor_epochs=9)  # fmt: skip
         (d / "curve.csv").write_text("epoch,val/minADE\n0,3.0\n1,2.5\n2,2.1\n3,2.099\n")
-        (d / "config.yaml").write_text("callbacks:\n  early_stopping:\n    min_delta: 0.005\n    patience: 3\n")
+        schedule, limit = ("CosineAnnealingLR", 4) if seed == 2 else ("ReduceLROnPlateau", 40)  # seed 2: a schedule's end
+        (d / "config.yaml").write_text("callbacks:\n  early_stopping:\n    min_delta: 0.005\n    patience: 3\n"
+                                       f"trainer:\n  max_epochs: {limit}\n"
+                                       f"scheduler:\n  _target_: torch.optim.lr_scheduler.{schedule}\n")  # fmt: skip
         write_run(tmp_path, "main", f"head=ret_c,seed={seed}", "ret_c", (base * 0.8).mean(0).tolist(), seed=seed,
                   per_scenario=base * 0.8, predictor_epochs=9)  # fmt: skip
         write_run(tmp_path, "main", f"head=ret_s,seed={seed}", "ret_s", base.mean(0).tolist(), seed=seed,
@@ -389,6 +392,10 @@ def test_every_table_kind_with_seeds_intervals_and_physics_rows(tmp_path):
     # the curve: last epoch's change against the best before it
     assert "| 0 | 4 |" in text and "-0.05 %" in text
     assert "EarlyStopping stops once 3 epochs in a row miss the best by 0.005 m." in text  # read from the run's config
+    # what ended each training, and its schedule: EarlyStopping before the limit, else the limit
+    curve_rows = {line[:9]: line for line in text.splitlines() if line.startswith(("| 0 | 4 |", "| 2 | 4 |"))}
+    assert "| -0.05 % | EarlyStopping | ReduceLROnPlateau |" in curve_rows["| 0 | 4 |"]
+    assert "| -0.05 % | its epoch limit (4) | CosineAnnealingLR |" in curve_rows["| 2 | 4 |"]
     # budget rows by predictor epochs, the converged seed-0 point borrowed from converge/main
     budget = text.split("### Budget")[1].split("###")[0]
     assert "| 1 | 3.000 |" in budget and "| 9 |" in budget and "-50.0 %" in budget
@@ -410,7 +417,7 @@ def test_every_table_kind_with_seeds_intervals_and_physics_rows(tmp_path):
     assert "predictor checkpoint after 9 (seed 0), 9 (seed 1), 9 (seed 2) epochs" in main  # each seed's own budget
     assert text.split("### Physics")[1].split("###")[0].rstrip().endswith("Nothing trained.")  # no seeds, no interval
     # and the physics reference first in the curve, budget and buffer tables too (a value in each of its columns)
-    rows = {"Converged": "| - | 4.900 | - | - |", "Budget": "| 4.900 | - | - | - | - | - | - |"}
+    rows = {"Converged": "| - | 4.900 | - | - | - | - |", "Budget": "| 4.900 | - | - | - | - | - | - |"}
     for table, row in rows.items():
         lines = text.split(f"### {table}")[1].split("###")[0].splitlines()
         below_header = lines[next(i for i, line in enumerate(lines) if line.startswith("|---")) + 1]

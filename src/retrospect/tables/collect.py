@@ -16,7 +16,7 @@ from collections import defaultdict
 from pathlib import Path
 
 import pandas as pd
-from omegaconf import OmegaConf
+from omegaconf import DictConfig, OmegaConf
 
 from retrospect import heads
 from retrospect.tables import figures
@@ -238,25 +238,48 @@ def physics_rows(refs: list[dict], columns: int, at: int = 1) -> list[str]:
 
 def curve_table(title: str, recs: list[dict], refs: list[dict]) -> str:
     lines = [f"### {title}", "", "| seed | epochs | best val minADE (final step) | last epoch's change | "
-             "val minADE by epoch |", "|---|---|---|---|---|", *physics_rows(refs, 5, at=2)]  # fmt: skip
+             "stopped by | learning-rate schedule | val minADE by epoch |", "|---|---|---|---|---|---|---|",
+             *physics_rows(refs, 7, at=2)]  # fmt: skip
     for r in sorted(recs, key=lambda r: r.get("seed", 0)):
         curve = figures.read_curve(r)
         if curve is None:
             continue
         v = curve["val/minADE"].tolist()
         change = f"{100 * (v[-1] / min(v[:-1]) - 1):+.2f} %" if len(v) > 1 else "-"
-        lines.append(f"| {r.get('seed')} | {len(v)} | {r['minADE'][-1]:.3f} | {change} | "
-                     f"{' / '.join(f'{x:.3f}' for x in v)} |")  # fmt: skip
-    stops = sorted({s for r in recs if (s := early_stopping(r))})
+        config = run_config(r)
+        lines.append(f"| {r.get('seed')} | {len(v)} | {r['minADE'][-1]:.3f} | {change} | {stopped_by(config, len(v))} "
+                     f"| {schedule(config)} | {' / '.join(f'{x:.3f}' for x in v)} |")  # fmt: skip
+    stops = sorted({s for r in recs if (s := early_stopping(run_config(r)))})
     rule = f"; EarlyStopping stops once {' / '.join(stops)}" if stops else ""
     return "\n".join(lines + ["", f"Last epoch's change: its val minADE against the best before it{rule}.", ""])
 
 
-def early_stopping(rec: dict) -> str:
-    """The run's stopping rule, from its composed config: '3 epochs in a row miss the best by 0.01 m'."""
+def run_config(rec: dict) -> DictConfig:
+    """The run's composed config as published beside its metrics (empty where there is none)."""
     path = Path(rec["run_dir"]) / "config.yaml"
-    stop = (OmegaConf.load(path).get("callbacks") or {}).get("early_stopping") if path.is_file() else None
+    return OmegaConf.load(path) if path.is_file() else OmegaConf.create()
+
+
+def early_stopping(config: DictConfig) -> str:
+    """The run's stopping rule: '3 epochs in a row miss the best by 0.01 m'."""
+    stop = (config.get("callbacks") or {}).get("early_stopping")
     return f"{stop.patience} epochs in a row miss the best by {stop.min_delta:g} m" if stop else ""
+
+
+def stopped_by(config: DictConfig, epochs: int) -> str:
+    """Why the training ended: EarlyStopping before its epoch limit, or the limit (where a schedule may end it)."""
+    limit = (config.get("trainer") or {}).get("max_epochs")
+    if limit is None:
+        return "-"
+    return "EarlyStopping" if epochs < limit else f"its epoch limit ({limit})"
+
+
+def schedule(config: DictConfig) -> str:
+    """The learning-rate scheduler's class, e.g. 'ReduceLROnPlateau' or 'CosineAnnealingLR'."""
+    if "scheduler" not in config:
+        return "-"
+    target = (config.scheduler or {}).get("_target_")
+    return target.rsplit(".", 1)[-1] if target else "constant"
 
 
 def budget_table(title: str, recs: list[dict], refs: list[dict]) -> str:
