@@ -1,0 +1,6 @@
+- experiment=sumo_av_converge
+- seed=0
+- scheduler=cosine
+- trainer.max_epochs=4
+- resume=true
+- trainer.enable_progress_bar=false
