@@ -1,0 +1,4 @@
+- data=sumo_av
+- ckpt_path='/work/persist/tables/full/argoverse/head=ret_c,seed=0/checkpoints/epoch018.ckpt'
+- eval.blank_buffer=true
+- seed=0
