@@ -164,7 +164,7 @@ sweeps:
     threads: 2  # the chain waits for it: both cores (its numbers are those of 2 threads)
     train: ["experiment=sumo_av_converge"]
     table: curve
-    title: "Converged baseline, Argoverse-like SUMO profile (experiment=sumo_av_converge)"
+    title: "Baseline, Argoverse-like SUMO profile: validation minADE by epoch (experiment=sumo_av_converge; what ended it in the table)"
   argoverse:
     train: ["experiment=sumo_av_retro", "head=ret_s,ret_c"]
     of: converge_av
@@ -174,6 +174,7 @@ sweeps:
     eval: ["eval.blank_buffer=true"]
     of: argoverse
     baseline_from: converge_av
+    against: argoverse  # the same heads with the buffer shown: what the buffer adds
     title: "Diagnostic: the Argoverse-like heads with the buffer hidden"
   # ---- real nuScenes: the v1.0-mini scenes of the shared data (data=scenarionet, official mini split) ----
   physics_nuscenes:
