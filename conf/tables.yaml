@@ -164,7 +164,7 @@ sweeps:
     threads: 2  # the chain waits for it: both cores (its numbers are those of 2 threads)
     train: ["experiment=sumo_av_converge"]
     table: curve
-    title: "Baseline, Argoverse-like SUMO profile: validation minADE by epoch (experiment=sumo_av_converge; what ended it in the table)"
+    title: "Baseline, Argoverse-like SUMO profile: validation minADE by epoch (experiment=sumo_av_converge)"
   argoverse:
     train: ["experiment=sumo_av_retro", "head=ret_s,ret_c"]
     of: converge_av

@@ -240,16 +240,16 @@ def curve_table(title: str, recs: list[dict], refs: list[dict]) -> str:
     lines = [f"### {title}", "", "| seed | epochs | best val minADE (final step) | last epoch's change | "
              "stopped by | learning-rate schedule | val minADE by epoch |", "|---|---|---|---|---|---|---|",
              *physics_rows(refs, 7, at=2)]  # fmt: skip
-    for r in sorted(recs, key=lambda r: r.get("seed", 0)):
+    runs = [(r, run_config(r)) for r in sorted(recs, key=lambda r: r.get("seed", 0))]
+    for r, config in runs:
         curve = figures.read_curve(r)
         if curve is None:
             continue
         v = curve["val/minADE"].tolist()
         change = f"{100 * (v[-1] / min(v[:-1]) - 1):+.2f} %" if len(v) > 1 else "-"
-        config = run_config(r)
         lines.append(f"| {r.get('seed')} | {len(v)} | {r['minADE'][-1]:.3f} | {change} | {stopped_by(config, len(v))} "
                      f"| {schedule(config)} | {' / '.join(f'{x:.3f}' for x in v)} |")  # fmt: skip
-    stops = sorted({s for r in recs if (s := early_stopping(run_config(r)))})
+    stops = sorted({s for _, config in runs if (s := early_stopping(config))})
     rule = f"; EarlyStopping stops once {' / '.join(stops)}" if stops else ""
     return "\n".join(lines + ["", f"Last epoch's change: its val minADE against the best before it{rule}.", ""])
 
