@@ -356,6 +356,24 @@ def test_physics_references_of_one_class_and_k_are_rows_of_their_own(tmp_path):
     assert [r.split(" | ")[3:5] for r in rows] == [["1", "4.800"], ["1", "5.000"], ["1", "3.100"]]
 
 
+def test_a_physics_reference_evaluated_for_two_seeds_is_one_row_unless_they_differ(tmp_path):
+    """A chain run for seed 1 evaluates the references again (nothing trains): the same numbers are shown once, in
+    the main and curve tables; seeds that disagree stay rows of the mean."""
+    for seed in (0, 1):
+        write_run(tmp_path, "physics", f"model=constant_velocity,K=1,seed={seed}", "none", [4.6, 4.7, 4.8], seed=seed,
+                  model="ConstantVelocity", K=1)  # fmt: skip
+        write_run(tmp_path, "physics", f"model=physics_fan,K=5,seed={seed}", "none", [2.5, 2.6, 2.7 + 0.1 * seed],
+                  seed=seed, model="PhysicsFan")  # fmt: skip
+        write_run(tmp_path, "converge", f"seed={seed}", "none", [1.0, 1.1, 1.2], seed=seed)
+    sweeps = {"physics": SWEEPS["physics"], "converge": {"train": [], "table": "curve", "title": "Curve"}}
+    text = collect_tables(tmp_path, sweeps).read_text()
+    physics_table, curve = text.split("### Curve")
+    rows = [line for line in physics_table.splitlines() if line.startswith("| physics:")]
+    assert [r.split(" | ")[0] for r in rows] == ["| physics: constant_velocity (K=1)", "| physics: physics_fan (K=5)"]
+    assert [r.split(" | ")[3:5] for r in rows] == [["1", "4.800"], ["2", "2.750 ± 0.071"]]
+    assert curve.count("| physics: constant_velocity (K=1) |") == 1 and curve.count("| physics: physics_fan") == 2
+
+
 def test_every_table_kind_with_seeds_intervals_and_physics_rows(tmp_path):
     write_run(tmp_path, "physics", "model=constant_velocity", "none", [4.0, 4.5, 4.9], model="ConstantVelocity")
     for seed in (0, 1, 2):

@@ -407,6 +407,15 @@ def against_note(recs: list[dict], others: list[dict], sweep: str) -> str:
     return "".join(notes)
 
 
+def one_seed_of_each(refs: list[dict]) -> list[dict]:
+    """A physics reference trains nothing, so each seed of it gives the same numbers: keep its lowest seed, once
+    (a chain run for another seed evaluates it again). Seeds that disagree are all kept, to show as mean ± std."""
+    by: dict[tuple, list[dict]] = defaultdict(list)
+    for r in sorted(refs, key=lambda r: r.get("seed", 0)):
+        by[(r["dataset"], figures.physics_label(r))].append(r)
+    return [r for runs in by.values() for r in (runs[:1] if all(x["minADE"] == runs[0]["minADE"] for x in runs) else runs)]
+
+
 def collect_tables(results_dir: Path, sweeps: dict | None = None, caption: str = "") -> Path:
     """Write ``tables.md`` and the figures into ``results_dir`` from its published runs; return the tables' path."""
     records = load_records(results_dir)
@@ -414,6 +423,8 @@ def collect_tables(results_dir: Path, sweeps: dict | None = None, caption: str =
         raise FileNotFoundError(f"no */*/metrics.json under {results_dir}: run `python -m retrospect.tables stage=run` first")
     sweeps = sweeps or {}
     specs = {(s.get("into") or n): s for n, s in sweeps.items()}  # directory -> its (last) sweep spec
+    for d in [d for d in records if specs.get(d, {}).get("table") == "physics"]:
+        records[d] = one_seed_of_each(records[d])
     physics = [r for d, recs in records.items() if specs.get(d, {}).get("table") == "physics" for r in recs]
     for r in physics:
         r["physics"] = True

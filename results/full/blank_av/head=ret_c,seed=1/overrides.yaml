@@ -1,0 +1,4 @@
+- data=sumo_av
+- ckpt_path='/work/persist/tables/full/argoverse/head=ret_c,seed=1/checkpoints/epoch019.ckpt'
+- eval.blank_buffer=true
+- seed=1
