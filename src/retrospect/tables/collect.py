@@ -413,7 +413,8 @@ def one_seed_of_each(refs: list[dict]) -> list[dict]:
     by: dict[tuple, list[dict]] = defaultdict(list)
     for r in sorted(refs, key=lambda r: r.get("seed", 0)):
         by[(r["dataset"], figures.physics_label(r))].append(r)
-    return [r for runs in by.values() for r in (runs[:1] if all(x["minADE"] == runs[0]["minADE"] for x in runs) else runs)]
+    agree = {key: all(r["minADE"] == runs[0]["minADE"] for r in runs) for key, runs in by.items()}
+    return [r for key, runs in by.items() for r in (runs[:1] if agree[key] else runs)]
 
 
 def collect_tables(results_dir: Path, sweeps: dict | None = None, caption: str = "") -> Path:
@@ -423,9 +424,10 @@ def collect_tables(results_dir: Path, sweeps: dict | None = None, caption: str =
         raise FileNotFoundError(f"no */*/metrics.json under {results_dir}: run `python -m retrospect.tables stage=run` first")
     sweeps = sweeps or {}
     specs = {(s.get("into") or n): s for n, s in sweeps.items()}  # directory -> its (last) sweep spec
-    for d in [d for d in records if specs.get(d, {}).get("table") == "physics"]:
+    physics_dirs = [d for d in records if specs.get(d, {}).get("table") == "physics"]
+    for d in physics_dirs:
         records[d] = one_seed_of_each(records[d])
-    physics = [r for d, recs in records.items() if specs.get(d, {}).get("table") == "physics" for r in recs]
+    physics = [r for d in physics_dirs for r in records[d]]
     for r in physics:
         r["physics"] = True
     for d, recs in records.items():  # the unit a sweep's intervals resample: each record carries its sweep's
