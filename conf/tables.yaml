@@ -176,6 +176,24 @@ sweeps:
     baseline_from: converge_av
     against: argoverse  # the same heads with the buffer shown: what the buffer adds
     title: "Diagnostic: the Argoverse-like heads with the buffer hidden"
+  # The same chain on the baseline trained to its plateau as the recipe is written (~18 epochs, ~6-7 h on 2 cores),
+  # where the full profile's converge_av is budget-limited: a run that outlives its machine, so a separate sweep.
+  converge_av_plateau:
+    threads: 2
+    train: ["experiment=sumo_av_converge"]
+    table: curve
+    title: "Baseline, Argoverse-like SUMO profile, trained to its plateau: validation minADE by epoch (experiment=sumo_av_converge)"
+  argoverse_plateau:
+    train: ["experiment=sumo_av_retro", "head=ret_s,ret_c"]
+    of: converge_av_plateau
+    baseline_from: converge_av_plateau
+    title: "SUMO Argoverse-like profile (10 Hz, R=5, K=6), LAformer Argoverse preset trained to its plateau, two stages"
+  blank_av_plateau:
+    eval: ["eval.blank_buffer=true"]
+    of: argoverse_plateau
+    baseline_from: converge_av_plateau
+    against: argoverse_plateau
+    title: "Diagnostic: the heads on the Argoverse-like baseline trained to its plateau, with the buffer hidden"
   # ---- real nuScenes: the v1.0-mini scenes of the shared data (data=scenarionet, official mini split) ----
   physics_nuscenes:
     eval: [["data=scenarionet", "model=constant_velocity", "K=1"], ["data=scenarionet", "model=constant_velocity_heading", "K=1"],

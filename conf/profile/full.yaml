@@ -10,7 +10,8 @@ experiments: [physics, converge, main, blank, ood, ood_nearest, ood_all, ood_lea
               physics_dense, converge_dense, dense, ood_dense, ood_leader_dense, ood_all_dense, physics_av, converge_av, argoverse, blank_av,
               physics_nuscenes, physics_retro_nuscenes, blank_nuscenes, physics_interaction, physics_retro_interaction, blank_physics_interaction, converge_interaction, interaction, blank_interaction, ood_interaction,
               ood_leader_interaction, ood_all_interaction, one_stage, blank_one_stage,
-              memory, blank_memory, memory_warm, blank_memory_warm, memory_interaction, blank_memory_interaction]
+              memory, blank_memory, memory_warm, blank_memory_warm, memory_interaction, blank_memory_interaction,
+              converge_av_plateau, argoverse_plateau, blank_av_plateau]
 common: []
 overrides:
   # Four one-stage trainings per data set: a fixed budget, the same for all four, so the comparison fits a session.
@@ -20,7 +21,7 @@ overrides:
   # The plateau recipe's Argoverse-like baseline needs ~18 epochs (~7.5 h here): three such runs, and a cosine over 8
   # epochs, were lost with their machines (docs/FULL_PROFILE_LOG.md), which now last as little as one session. A
   # cosine over 4 epochs (~1 h 45 min) and its heads fit one session: a budget-limited baseline, said in the README.
-  converge_av: ["scheduler=cosine", "trainer.max_epochs=4"]
+  converge_av: ["scheduler=cosine", "trainer.max_epochs=4"]  # converge_av_plateau is the recipe as written
 sweeps:
   # Run on seed 2, whose converged checkpoints were on the machine of sessions 17-20 (seed 0's were gone): the profile
   # re-makes what is on record instead of re-training seed 0's baseline for tables the README does not show.
