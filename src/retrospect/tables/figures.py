@@ -15,6 +15,7 @@ from pathlib import Path
 import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 
 from retrospect.heads import head_label
 
@@ -111,12 +112,19 @@ def read_curve(rec: dict) -> pd.DataFrame | None:
 def plot_curves(recs: list[dict], physics: list[dict], path: Path, title: str) -> None:
     """Validation minADE (final step) by epoch of each seed, with the learning rate on a second axis."""
     fig, (ax,) = _figure()
+    lr_ax = ax.twinx()
     for r in sorted(recs, key=lambda r: r.get("seed", 0)):
         curve = read_curve(r)
         if curve is not None:
             ax.plot(curve["epoch"] + 1, curve["val/minADE"], marker="o", label=f"seed {r.get('seed')}")
+            if "lr" in curve:  # each epoch's learning rate, thin and in the seed's colour
+                lr_ax.step(curve["epoch"] + 1, curve["lr"], where="mid", lw=0.8, alpha=0.5,
+                           color=ax.lines[-1].get_color())  # fmt: skip
     for i, r in enumerate(physics):
         ax.axhline(r["minADE"][-1], **physics_style(r, i))
+    lr_ax.set_yscale("log")
+    lr_ax.set_ylabel("learning rate (thin)")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("epoch")
     ax.set_ylabel("val minADE, final step (m)")
     _save(fig, [ax], path, title)
