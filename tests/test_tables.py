@@ -9,6 +9,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from retrospect.tables.collect import collect_tables
@@ -560,6 +561,28 @@ def test_the_buffer_figure_draws_a_physics_reference_near_its_scale_and_names_a_
     drawn = {line.get_label(): list(line.get_ydata()) for line in ax.get_lines()}
     assert drawn["Ret-C"] == [0.95, 0.9, 0.85] and drawn["physics_fan (K=5)"] == [1.05, 1.05]
     assert drawn["constant_velocity (K=1): 4.800 (off the scale)"] == []  # in the legend, not on the axes
+
+
+def test_the_curve_figure_draws_each_seeds_validation_curve_and_its_learning_rate_in_its_colour(tmp_path, monkeypatch):
+    from retrospect.tables import figures
+
+    captured = []
+    monkeypatch.setattr(figures, "_save", lambda fig, axes, path, title: captured.append(fig))
+    recs = []
+    for seed, (val, lr) in enumerate((([2.0, 1.5, 1.4], [1e-3, 1e-3, 3e-4]), ([2.2, 1.6, 1.5], [1e-3, 3e-4, 3e-4]))):
+        (tmp_path / f"seed={seed}").mkdir()
+        pd.DataFrame({"epoch": range(3), "val/minADE": val, "lr": lr}).to_csv(tmp_path / f"seed={seed}/curve.csv", index=False)
+        recs.append({"run_dir": str(tmp_path / f"seed={seed}"), "seed": seed})
+    physics = [{"run_dir": "/r/physics/model=constant_velocity", "K": 1, "minADE": [4.8]}]
+    figures.plot_curves(recs, physics, tmp_path / "curve.png", "curve")
+    (fig,) = captured
+    curves, rates = fig.axes
+    drawn = {line.get_label(): line for line in curves.get_lines()}
+    assert list(drawn["seed 1"].get_ydata()) == [2.2, 1.6, 1.5] and list(drawn["seed 1"].get_xdata()) == [1, 2, 3]
+    assert "constant_velocity (K=1)" in drawn
+    assert [list(line.get_ydata()) for line in rates.get_lines()] == [[1e-3, 1e-3, 3e-4], [1e-3, 3e-4, 3e-4]]
+    assert [line.get_color() for line in rates.get_lines()] == [drawn["seed 0"].get_color(), drawn["seed 1"].get_color()]
+    assert rates.get_yscale() == "log"
 
 
 def test_the_per_step_figure_draws_each_model_over_its_baseline_beside_the_absolute_errors(tmp_path, monkeypatch):
