@@ -1,0 +1,6 @@
+- experiment=sumo_av_retro
+- head=ret_c
+- seed=2
+- system.predictor_checkpoint='/work/persist/tables/full/converge_av/seed=2/checkpoints/epoch003.ckpt'
+- resume=true
+- trainer.enable_progress_bar=false

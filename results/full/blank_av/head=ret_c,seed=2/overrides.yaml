@@ -1,0 +1,4 @@
+- data=sumo_av
+- ckpt_path='/work/persist/tables/full/argoverse/head=ret_c,seed=2/checkpoints/epoch014.ckpt'
+- eval.blank_buffer=true
+- seed=2

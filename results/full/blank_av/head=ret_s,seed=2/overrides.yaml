@@ -1,0 +1,4 @@
+- data=sumo_av
+- ckpt_path='/work/persist/tables/full/argoverse/head=ret_s,seed=2/checkpoints/epoch017.ckpt'
+- eval.blank_buffer=true
+- seed=2

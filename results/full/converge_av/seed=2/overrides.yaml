@@ -1,0 +1,6 @@
+- experiment=sumo_av_converge
+- seed=2
+- scheduler=cosine
+- trainer.max_epochs=4
+- resume=true
+- trainer.enable_progress_bar=false
