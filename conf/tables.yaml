@@ -176,7 +176,7 @@ sweeps:
     baseline_from: converge_av
     against: argoverse  # the same heads with the buffer shown: what the buffer adds
     title: "Diagnostic: the Argoverse-like heads with the buffer hidden"
-  # The same chain on the baseline trained to its plateau as the recipe is written (~18 epochs, ~6-7 h on 2 cores),
+  # The same chain on the baseline trained to its plateau as the recipe is written (~18 epochs, 6-7.5 h on 2 cores),
   # where the full profile's converge_av is budget-limited: a run that outlives its machine, so a separate sweep.
   converge_av_plateau:
     threads: 2
