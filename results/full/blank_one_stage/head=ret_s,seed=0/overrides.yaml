@@ -1,0 +1,4 @@
+- data=sumo
+- ckpt_path='/work/persist/tables/full/one_stage/head=ret_s,seed=0/checkpoints/epoch017.ckpt'
+- eval.blank_buffer=true
+- seed=0

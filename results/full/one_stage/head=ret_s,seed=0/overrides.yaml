@@ -1,0 +1,5 @@
+- experiment=sumo_converge
+- head=ret_s
+- seed=0
+- resume=true
+- trainer.enable_progress_bar=false
