@@ -1,0 +1,4 @@
+- data=interaction
+- ckpt_path='/work/persist/tables/full/memory_interaction/head=ret_c,model.memory=0,seed=2/checkpoints/epoch001.ckpt'
+- eval.blank_buffer=true
+- seed=2

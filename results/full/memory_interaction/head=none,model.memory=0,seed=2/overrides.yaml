@@ -1,0 +1,7 @@
+- experiment=interaction_converge
+- head=none
+- model.memory=0
+- seed=2
+- trainer.max_epochs=2
+- resume=true
+- trainer.enable_progress_bar=false
