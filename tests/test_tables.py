@@ -534,6 +534,18 @@ def test_every_profile_names_valid_sweeps_whose_runs_compose(profile):
                 compose(kind, overrides=[*expand_grid(grid)[0], *extra])
 
 
+def test_the_quick_profile_runs_every_sweep_of_the_full_profile():
+    """`PROFILE=quick` regenerates every table and figure the README shows: each full sweep at a small budget."""
+    from pathlib import Path
+
+    from omegaconf import OmegaConf
+
+    from retrospect.config.schema import project_root
+
+    quick, full = (OmegaConf.load(Path(project_root()) / "conf" / "profile" / f"{name}.yaml") for name in ("quick", "full"))
+    assert set(full.experiments) - set(quick.experiments) == set()
+
+
 def test_a_head_has_one_colour_in_both_panels_of_the_budget_figure(tmp_path, monkeypatch):
     from retrospect.tables import figures
 

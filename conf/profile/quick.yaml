@@ -8,6 +8,7 @@ cores: 2  # jobs of any sweeps whose sources are done share 2 cores (start-up an
 # trainings last, since a run directory may not outlive the session that trains it.
 experiments: [physics, converge, main, blank, ood, ood_nearest, ood_all, ood_leader, budget, blank_budget, buffer, head_seed, physics_retro, blank_physics_retro,
               physics_dense, converge_dense, dense, ood_dense, ood_leader_dense, ood_all_dense, physics_av, converge_av, argoverse, blank_av,
+              converge_av_plateau, argoverse_plateau, blank_av_plateau,
               physics_nuscenes, physics_retro_nuscenes, blank_nuscenes, physics_interaction, physics_retro_interaction, blank_physics_interaction, converge_interaction, interaction, blank_interaction, ood_interaction,
               ood_leader_interaction, ood_all_interaction, one_stage, blank_one_stage,
               memory, blank_memory, memory_warm, blank_memory_warm, memory_interaction, blank_memory_interaction]
@@ -24,8 +25,10 @@ overrides:
   physics_retro_interaction: ["trainer.max_epochs=2"]
   converge_dense: ["trainer.max_epochs=2"]
   dense: ["trainer.max_epochs=2"]
-  converge_av: ["trainer.max_epochs=2"]
+  converge_av: ["scheduler=cosine", "trainer.max_epochs=2"]  # as in the full profile, beside the plateau recipe
   argoverse: ["trainer.max_epochs=2"]
+  converge_av_plateau: ["trainer.max_epochs=2"]
+  argoverse_plateau: ["trainer.max_epochs=2"]
   converge_interaction: ["trainer.max_epochs=2"]
   interaction: ["trainer.max_epochs=2"]
   memory: ["trainer.max_epochs=1"]
@@ -38,5 +41,6 @@ sweeps:
   converge: {threads: 1}
   converge_dense: {threads: 1}
   converge_av: {threads: 1}
+  converge_av_plateau: {threads: 1}
   converge_interaction: {threads: 1}
   one_stage: {threads: 1}
